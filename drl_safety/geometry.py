@@ -1,0 +1,126 @@
+"""Planar geometry kernels: angles, ray casting, oriented rectangles. numpy only.
+
+All angles are radians, counter-clockwise, 0 = +x. Points are ``(x, y)`` in metres.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numpy.typing import NDArray
+
+FloatArray = NDArray[np.float64]
+
+TWO_PI = 2.0 * math.pi
+
+
+def wrap_angle(a: float) -> float:
+    """Wrap an angle [rad] to [-pi, pi)."""
+    return (a + math.pi) % TWO_PI - math.pi
+
+
+def wrap_angles(a: FloatArray) -> FloatArray:
+    """Vectorised :func:`wrap_angle`."""
+    return np.mod(a + math.pi, TWO_PI) - math.pi
+
+
+def ray_cast(
+    ox: float,
+    oy: float,
+    angles: FloatArray,
+    seg_a: FloatArray,
+    seg_d: FloatArray,
+    max_range: float,
+) -> FloatArray:
+    """Distance [m] along each ray from ``(ox, oy)`` to the first segment it hits.
+
+    ``angles`` are world-frame ray directions [rad], shape (R,). Segments run from
+    ``seg_a[k]`` to ``seg_a[k] + seg_d[k]`` (shapes (N, 2)). Rays that hit nothing within
+    ``max_range`` return ``max_range``. A ray starting exactly on a segment returns 0.
+    """
+    out = np.full(angles.shape[0], max_range)
+    if seg_a.shape[0] == 0:
+        return out
+    rx = np.cos(angles)[:, None]  # (R, 1)
+    ry = np.sin(angles)[:, None]
+    px = (seg_a[:, 0] - ox)[None, :]  # (1, N)
+    py = (seg_a[:, 1] - oy)[None, :]
+    sx = seg_d[:, 0][None, :]
+    sy = seg_d[:, 1][None, :]
+    denom = rx * sy - ry * sx  # cross(r, s)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        inv = 1.0 / denom
+        t = (px * sy - py * sx) * inv  # distance along the ray
+        u = (px * ry - py * rx) * inv  # fraction along the segment
+    hit = (t >= 0.0) & (u >= 0.0) & (u <= 1.0) & np.isfinite(t)
+    t = np.where(hit, t, max_range)
+    np.minimum(t.min(axis=1), max_range, out=out)
+    return out
+
+
+def rect_corners(cx: FloatArray, cy: FloatArray, heading: FloatArray, length: FloatArray,
+                 width: FloatArray) -> FloatArray:
+    """Corners of oriented rectangles, shape (M, 4, 2), counter-clockwise from rear-right.
+
+    ``(cx, cy)`` is the rectangle centre [m], ``heading`` its long axis [rad].
+    """
+    c = np.cos(heading)
+    s = np.sin(heading)
+    hl = 0.5 * np.asarray(length, dtype=float)
+    hw = 0.5 * np.asarray(width, dtype=float)
+    # local corner offsets (x forward, y left): RR, FR, FL, RL
+    lx = np.stack([-hl, hl, hl, -hl], axis=-1)
+    ly = np.stack([-hw, -hw, hw, hw], axis=-1)
+    x = np.asarray(cx, dtype=float)[..., None] + lx * c[..., None] - ly * s[..., None]
+    y = np.asarray(cy, dtype=float)[..., None] + lx * s[..., None] + ly * c[..., None]
+    return np.stack([x, y], axis=-1)
+
+
+def _axes(corners: FloatArray) -> FloatArray:
+    """Unit edge normals of rectangles (M, 2 axes, 2)."""
+    e1 = corners[:, 1] - corners[:, 0]
+    e2 = corners[:, 3] - corners[:, 0]
+    ax = np.stack([e1, e2], axis=1)
+    return ax / np.linalg.norm(ax, axis=-1, keepdims=True)
+
+
+def rects_overlap(a: FloatArray, b: FloatArray) -> NDArray[np.bool_]:
+    """Separating-axis test of one rectangle ``a`` (4, 2) against many ``b`` (M, 4, 2)."""
+    if b.shape[0] == 0:
+        return np.zeros(0, dtype=bool)
+    m = b.shape[0]
+    axes = np.concatenate([np.broadcast_to(_axes(a[None])[0], (m, 2, 2)), _axes(b)], axis=1)
+    pa = np.einsum("mkd,cd->mkc", axes, a)  # (M, 4 axes, 4 corners)
+    pb = np.einsum("mkd,mcd->mkc", axes, b)
+    separated = (pa.max(axis=2) < pb.min(axis=2)) | (pb.max(axis=2) < pa.min(axis=2))
+    return ~separated.any(axis=1)
+
+
+def _point_segment_dist(p: FloatArray, s0: FloatArray, s1: FloatArray) -> FloatArray:
+    """Distance from points p (..., 2) to segments s0-s1 (..., 2), broadcasting."""
+    d = s1 - s0
+    dd = np.maximum((d * d).sum(-1), 1e-12)
+    t = np.clip(((p - s0) * d).sum(-1) / dd, 0.0, 1.0)
+    q = s0 + t[..., None] * d
+    return np.linalg.norm(p - q, axis=-1)
+
+
+def rect_distances(a: FloatArray, b: FloatArray) -> FloatArray:
+    """Footprint-to-footprint distance [m] from rectangle ``a`` (4, 2) to each of ``b`` (M, 4, 2).
+
+    0 where they overlap. Exact for convex quadrilaterals (min over corner-to-edge distances).
+    """
+    if b.shape[0] == 0:
+        return np.zeros(0)
+    a_s0 = a
+    a_s1 = np.roll(a, -1, axis=0)
+    b_s0 = b
+    b_s1 = np.roll(b, -1, axis=1)
+    # corners of a to edges of b: (M, 4 corners, 4 edges)
+    d1 = _point_segment_dist(a[None, :, None, :], b_s0[:, None, :, :], b_s1[:, None, :, :])
+    # corners of b to edges of a
+    d2 = _point_segment_dist(b[:, :, None, :], a_s0[None, None, :, :], a_s1[None, None, :, :])
+    dist = np.minimum(d1.min(axis=(1, 2)), d2.min(axis=(1, 2)))
+    dist[rects_overlap(a, b)] = 0.0
+    return dist

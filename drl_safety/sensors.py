@@ -1,0 +1,140 @@
+"""TORCS/SCR sensors (Loiacono et al. 2013) computed from the ego state, the road and opponents.
+
+Sign conventions (one place): ray angles are degrees relative to the car heading,
+counter-clockwise positive (positive = left); index 0 of a fan is its rightmost ray. Opponent
+sector ``i`` covers ego-frame angles ``[-pi + i*pi/18, -pi + (i+1)*pi/18)``: sector 0 starts
+directly behind the car on its right, 9 is right, 18 starts straight ahead going left, 27 is
+left. Opponent distances are centre to centre (as TORCS), capped at the range (200 m).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+
+import numpy as np
+from gymnasium import spaces
+from numpy.typing import NDArray
+
+from drl_safety.errors import ConfigError
+from drl_safety.geometry import FloatArray, ray_cast
+
+SENSOR_RANGE_M = 200.0  # TORCS rangefinder and opponent range [m]
+N_SECTORS = 36
+SECTOR_WIDTH = 2.0 * math.pi / N_SECTORS  # [rad]
+SECTOR_CENTRES = -math.pi + (np.arange(N_SECTORS) + 0.5) * SECTOR_WIDTH  # [rad], ego frame
+
+TRACK_PRESETS: dict[str, tuple[float, ...]] = {
+    # SCR manual default: -90..+90 degrees every 10 degrees
+    "scr": tuple(float(a) for a in range(-90, 91, 10)),
+    # gym_torcs fan, denser straight ahead
+    "gym_torcs": (-45, -19, -12, -7, -4, -2.5, -1.7, -1, -0.5, 0,
+                  0.5, 1, 1.7, 2.5, 4, 7, 12, 19, 45),
+}
+
+# Observation keys and their (shape, low, high, normalising scale) for the flat vector.
+OBS_LAYOUT: dict[str, tuple[int, float, float, float]] = {
+    "angle": (1, -math.pi, math.pi, math.pi),
+    "trackPos": (1, -np.inf, np.inf, 1.0),
+    "speedX": (1, -np.inf, np.inf, 50.0),
+    "speedY": (1, -np.inf, np.inf, 50.0),
+    "rpm": (1, 0.0, np.inf, 10000.0),
+    "wheelSpinVel": (4, -np.inf, np.inf, 200.0),
+    "track": (19, -1.0, SENSOR_RANGE_M, SENSOR_RANGE_M),
+    "focus": (5, -1.0, SENSOR_RANGE_M, SENSOR_RANGE_M),
+    "opponents": (N_SECTORS, 0.0, SENSOR_RANGE_M, SENSOR_RANGE_M),
+    "laneOffset": (1, -np.inf, np.inf, 3.2),
+    "laneHeadingError": (1, -math.pi, math.pi, math.pi),
+    "laneWidth": (1, 0.0, np.inf, 3.2),
+    "speedLimit": (1, 0.0, np.inf, 50.0),
+}
+
+# The paper's DDPG inputs (section 4.1): no opponent sensors.
+DDPG_KEYS: tuple[str, ...] = (
+    "focus", "track", "speedX", "speedY", "rpm", "wheelSpinVel", "trackPos", "angle",
+)
+
+
+@dataclass(frozen=True)
+class SensorConfig:
+    """Rangefinder configuration. Angles in degrees relative to the heading, positive = left."""
+
+    track_preset: str | None = "gym_torcs"
+    track_angles_deg: tuple[float, ...] | None = None  # overrides the preset when given
+    focus_deg: float = 0.0  # focus direction [deg]
+    range_m: float = SENSOR_RANGE_M  # [m]
+
+    def __post_init__(self) -> None:
+        if self.track_angles_deg is None:
+            if self.track_preset not in TRACK_PRESETS:
+                raise ConfigError("SensorConfig", "track_preset", self.track_preset,
+                                  f"unknown sensor preset; choose one of {sorted(TRACK_PRESETS)}")
+        else:
+            a = np.asarray(self.track_angles_deg, dtype=float)
+            if a.shape != (19,) or not np.all(np.isfinite(a)) or np.any(np.abs(a) > 180):
+                raise ConfigError("SensorConfig", "track_angles_deg", self.track_angles_deg,
+                                  "need 19 finite angles in [-180, 180] degrees")
+        if not (math.isfinite(self.focus_deg) and abs(self.focus_deg) <= 90):
+            raise ConfigError("SensorConfig", "focus_deg", self.focus_deg,
+                              "focus direction must be within [-90, 90] degrees")
+        if not (math.isfinite(self.range_m) and self.range_m > 0):
+            raise ConfigError("SensorConfig", "range_m", self.range_m, "must be > 0")
+
+    @property
+    def track_angles(self) -> FloatArray:
+        """Rangefinder angles [rad], relative to the heading."""
+        deg = self.track_angles_deg or TRACK_PRESETS[str(self.track_preset)]
+        return np.radians(np.asarray(deg, dtype=float))
+
+    @property
+    def focus_angles(self) -> FloatArray:
+        """The five focus-sensor angles [rad]: focus-2 .. focus+2 degrees."""
+        return np.radians(self.focus_deg + np.arange(-2.0, 3.0))
+
+
+def rangefinders(x: float, y: float, heading: float, rel_angles: FloatArray,
+                 seg_a: FloatArray, seg_d: FloatArray, range_m: float) -> FloatArray:
+    """Distances [m] from ``(x, y)`` along heading-relative rays to the road boundary."""
+    return ray_cast(x, y, rel_angles + heading, seg_a, seg_d, range_m)
+
+
+def opponent_sectors(x: float, y: float, heading: float, opp_xy: FloatArray,
+                     range_m: float = SENSOR_RANGE_M) -> tuple[FloatArray, FloatArray]:
+    """36 sector distances [m] to the closest opponent centre, and each opponent's distance.
+
+    ``opp_xy`` (M, 2) holds opponent centres in world coordinates.
+    """
+    out = np.full(N_SECTORS, range_m)
+    if opp_xy.shape[0] == 0:
+        return out, np.zeros(0)
+    dx = opp_xy[:, 0] - x
+    dy = opp_xy[:, 1] - y
+    dist = np.hypot(dx, dy)
+    c, s = math.cos(heading), math.sin(heading)
+    phi = np.arctan2(-s * dx + c * dy, c * dx + s * dy)  # ego-frame angle
+    sector = np.floor((phi + math.pi) / SECTOR_WIDTH).astype(np.intp) % N_SECTORS
+    np.minimum.at(out, sector, np.minimum(dist, range_m))
+    return out, dist
+
+
+def observation_space(n_track: int = 19) -> spaces.Dict:
+    """The named Dict observation space (float32 arrays)."""
+    d = {}
+    for key, (n, lo, hi, _) in OBS_LAYOUT.items():
+        shape = (n_track,) if key == "track" else (n,)
+        d[key] = spaces.Box(lo, hi, shape, dtype=np.float32)
+    return spaces.Dict(d)
+
+
+def flatten(obs: Mapping[str, NDArray[np.floating]], keys: Sequence[str] = DDPG_KEYS,
+            ) -> NDArray[np.float32]:
+    """Concatenate ``keys`` of an observation into one vector, each scaled to about [-1, 1]."""
+    return np.concatenate(
+        [np.asarray(obs[k], dtype=np.float32) / np.float32(OBS_LAYOUT[k][3]) for k in keys]
+    ).astype(np.float32, copy=False)
+
+
+def flat_size(keys: Sequence[str] = DDPG_KEYS) -> int:
+    """Length of :func:`flatten`'s output for ``keys``."""
+    return sum(OBS_LAYOUT[k][0] for k in keys)

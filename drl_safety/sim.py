@@ -1,0 +1,305 @@
+"""The only module that talks to SUMO (through libsumo, one simulation per process).
+
+It converts SUMO's conventions into ours: SUMO positions are the FRONT BUMPER and angles are
+navigational degrees (0 = north, clockwise); here positions are footprint CENTRES and headings
+radians counter-clockwise from +x.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import libsumo
+import numpy as np
+
+from drl_safety.errors import SumoError
+from drl_safety.geometry import FloatArray
+
+EGO_ID = "ego"
+EGO_TYPE = "ego_type"
+_VARS = (libsumo.VAR_POSITION, libsumo.VAR_ANGLE, libsumo.VAR_SPEED, libsumo.VAR_LENGTH,
+         libsumo.VAR_WIDTH)
+_active: list[Sim] = []  # libsumo allows one simulation per process
+
+
+def sumo_binary(name: str = "sumo") -> str:
+    """Path of a SUMO binary: $SUMO_HOME/bin first (if set), else the eclipse-sumo package."""
+    home = os.environ.get("SUMO_HOME")
+    if home and (Path(home) / "bin" / name).exists():
+        return str(Path(home) / "bin" / name)
+    import sumo  # the eclipse-sumo wheel
+
+    return str(Path(sumo.SUMO_HOME) / "bin" / name)
+
+
+def sumo_version() -> str:
+    """SUMO's version string, e.g. ``"1.28.0"``."""
+    return str(libsumo.__version__) if hasattr(libsumo, "__version__") else "unknown"
+
+
+def nav_to_heading(angle_deg: float) -> float:
+    """SUMO navigational degrees (0 north, clockwise) -> heading [rad] CCW from +x."""
+    return math.radians(90.0 - angle_deg)
+
+
+def heading_to_nav(heading: float) -> float:
+    """Heading [rad] CCW from +x -> SUMO navigational degrees."""
+    return (90.0 - math.degrees(heading)) % 360.0
+
+
+@dataclass(slots=True)
+class Neighbours:
+    """Vehicles around the ego (ego excluded), as arrays: centres, headings, sizes, speeds."""
+
+    ids: tuple[str, ...]
+    xy: FloatArray  # (M, 2) footprint centres [m]
+    heading: FloatArray  # (M,) [rad]
+    speed: FloatArray  # (M,) [m/s]
+    length: FloatArray  # (M,) [m]
+    width: FloatArray  # (M,) [m]
+
+
+_EMPTY = Neighbours((), np.zeros((0, 2)), np.zeros(0), np.zeros(0), np.zeros(0), np.zeros(0))
+
+
+class Sim:
+    """A SUMO simulation with our ego vehicle, started in :meth:`start`, ended in :meth:`close`."""
+
+    def __init__(self) -> None:
+        self.running = False
+        self.step_length = 0.1
+        self.ego_length = 4.6
+        self._context_range = 200.0
+
+    # ----------------------------------------------------------------------------- lifecycle
+    def start(self, net_file: Path, route_files: Sequence[Path] = (), *, seed: int,
+              step_length: float = 0.1, extra_args: Sequence[str] = ()) -> None:
+        """Start SUMO on ``net_file`` (teleporting off, collisions kept and reported)."""
+        if self.running:
+            self.close()
+        if _active:
+            raise SumoError(
+                "another SUMO simulation is running in this process (libsumo allows one); "
+                "close the other env first or use one process per env (AsyncVectorEnv)"
+            )
+        args = [
+            sumo_binary(), "-n", str(net_file),
+            "--step-length", repr(float(step_length)),
+            "--seed", str(int(seed)),
+            "--time-to-teleport", "-1",
+            "--collision.action", "warn",
+            "--collision.check-junctions", "true",
+            "--collision.mingap-factor", "0",
+            "--no-step-log", "true",
+            "--no-warnings", "true",
+            "--duration-log.disable", "true",
+            "--begin", "0",
+        ]
+        if route_files:
+            args += ["-r", ",".join(str(p) for p in route_files)]
+        args += list(extra_args)
+        try:
+            libsumo.start(args)
+        except Exception as exc:
+            raise SumoError(f"SUMO failed to start with {args[1:]}: {exc}") from exc
+        _active.append(self)
+        self.running = True
+        self.step_length = float(step_length)
+
+    def close(self) -> None:
+        """End the simulation. Idempotent."""
+        if self.running:
+            try:
+                libsumo.close()
+            finally:
+                self.running = False
+                if self in _active:
+                    _active.remove(self)
+
+    @property
+    def time_s(self) -> float:
+        """Current simulation time [s]."""
+        return float(libsumo.simulation.getTime())
+
+    def step(self) -> None:
+        """Advance SUMO by one step."""
+        try:
+            libsumo.simulationStep()
+        except libsumo.TraCIException as exc:
+            raise SumoError(f"SUMO step failed at t={self.time_s}: {exc}") from exc
+
+    # ----------------------------------------------------------------------------- ego
+    def add_ego(self, edges: Sequence[str], *, lane: int, x: float, y: float, heading: float,
+                speed: float, length: float, width: float, sumo_driven: bool = False) -> None:
+        """Insert the ego at a centre pose; SUMO sees it from the next step on.
+
+        With ``sumo_driven`` SUMO's own car-following and lane-change models drive it along
+        ``edges``; otherwise speed and lane-change modes are off and :meth:`place_ego` moves it.
+        """
+        libsumo.route.add("ego_route", list(edges))
+        libsumo.vehicletype.copy("DEFAULT_VEHTYPE", EGO_TYPE)
+        libsumo.vehicletype.setLength(EGO_TYPE, length)
+        libsumo.vehicletype.setWidth(EGO_TYPE, width)
+        libsumo.vehicletype.setColor(EGO_TYPE, (30, 90, 255, 255))
+        libsumo.vehicle.add(EGO_ID, "ego_route", typeID=EGO_TYPE, departLane=str(lane),
+                            departPos="base", departSpeed=f"{max(speed, 0.0):.6f}")
+        self.ego_length = length
+        if not sumo_driven:
+            libsumo.vehicle.setSpeedMode(EGO_ID, 0)
+            libsumo.vehicle.setLaneChangeMode(EGO_ID, 0)
+        self.place_ego(x, y, heading)
+        libsumo.vehicle.subscribeContext(EGO_ID, libsumo.CMD_GET_VEHICLE_VARIABLE,
+                                         self._context_range, list(_VARS))
+
+    def place_ego(self, x: float, y: float, heading: float) -> None:
+        """Put the ego's footprint centre at ``(x, y)`` with ``heading``; applied at the next step.
+
+        keepRoute=2 (free placement, mapped to the nearest lane): keepRoute=1 costs ~30x on long
+        looping routes. SUMO derives the ego's speed from the distance moved in the step.
+        """
+        half = 0.5 * self.ego_length
+        libsumo.vehicle.moveToXY(EGO_ID, "", -1, x + half * math.cos(heading),
+                                 y + half * math.sin(heading), heading_to_nav(heading),
+                                 keepRoute=2)
+
+    def ego_in_sim(self) -> bool:
+        """Whether the ego vehicle currently exists in SUMO."""
+        return EGO_ID in libsumo.vehicle.getIDList()
+
+    def neighbours(self) -> tuple[Neighbours, tuple[float, float, float, float] | None]:
+        """Vehicles within the context range of the ego, and the ego's own SUMO pose.
+
+        One context subscription, read once per step. The ego pose is
+        ``(x, y, heading, speed)`` of its centre, or None if the ego is not in SUMO.
+        """
+        res: dict[str, dict[int, Any]] = libsumo.vehicle.getContextSubscriptionResults(EGO_ID)
+        ego = None
+        if not res:
+            return _EMPTY, ego
+        ego_vars = res.pop(EGO_ID, None)
+        if ego_vars is not None:
+            ex, ey = ego_vars[libsumo.VAR_POSITION]
+            h = nav_to_heading(ego_vars[libsumo.VAR_ANGLE])
+            half = 0.5 * ego_vars[libsumo.VAR_LENGTH]
+            ego = (ex - half * math.cos(h), ey - half * math.sin(h), h,
+                   float(ego_vars[libsumo.VAR_SPEED]))
+        if not res:
+            return _EMPTY, ego
+        ids = tuple(res)
+        vals = list(res.values())
+        pos = np.array([v[libsumo.VAR_POSITION] for v in vals], dtype=float)
+        heading = np.radians(90.0 - np.array([v[libsumo.VAR_ANGLE] for v in vals], dtype=float))
+        length = np.array([v[libsumo.VAR_LENGTH] for v in vals], dtype=float)
+        width = np.array([v[libsumo.VAR_WIDTH] for v in vals], dtype=float)
+        speed = np.array([v[libsumo.VAR_SPEED] for v in vals], dtype=float)
+        half = 0.5 * length
+        xy = pos - np.stack([half * np.cos(heading), half * np.sin(heading)], axis=1)
+        return Neighbours(ids, xy, heading, speed, length, width), ego
+
+    def colliding_ids(self) -> tuple[str, ...]:
+        """Vehicles SUMO reported in a collision during the last step."""
+        return tuple(libsumo.simulation.getCollidingVehiclesIDList())
+
+    # ----------------------------------------------------------------------------- traffic
+    def add_route(self, route_id: str, edges: Sequence[str]) -> None:
+        """Define a route (edge list)."""
+        libsumo.route.add(route_id, list(edges))
+
+    def add_vehicle(self, veh_id: str, route_id: str, *, type_id: str = "DEFAULT_VEHTYPE",
+                    depart_lane: int | str = "best", depart_pos: float | str = "base",
+                    depart_speed: float | str = "max") -> None:
+        """Add a vehicle; SUMO inserts it at the next step (or later if its place is taken)."""
+        libsumo.vehicle.add(veh_id, route_id, typeID=type_id, departLane=str(depart_lane),
+                            departPos=str(depart_pos), departSpeed=str(depart_speed))
+
+    def copy_vtype(self, src: str, dst: str, **params: float | str) -> None:
+        """Create vehicle type ``dst`` from ``src`` and set SUMO vType attributes on it.
+
+        Known params: maxSpeed, accel, decel, emergencyDecel, length, width, minGap, tau,
+        speedFactor, speedDev, imperfection (sigma); names starting with ``lc`` are lane-change
+        model parameters (e.g. lcSpeedGain).
+        """
+        vt = libsumo.vehicletype
+        vt.copy(src, dst)
+        setters = {
+            "maxSpeed": vt.setMaxSpeed, "accel": vt.setAccel, "decel": vt.setDecel,
+            "emergencyDecel": vt.setEmergencyDecel, "length": vt.setLength,
+            "width": vt.setWidth, "minGap": vt.setMinGap, "tau": vt.setTau,
+            "speedFactor": vt.setSpeedFactor, "speedDev": vt.setSpeedDeviation,
+            "imperfection": vt.setImperfection,
+        }
+        for key, value in params.items():
+            if key in setters:
+                setters[key](dst, float(value))
+            elif key.startswith("lc"):
+                vt.setParameter(dst, f"laneChangeModel.{key}", str(value))
+            elif key == "color":
+                continue
+            else:
+                raise SumoError(f"unknown vehicle type parameter {key!r} for type {dst!r}")
+
+    def set_speed(self, veh_id: str, speed: float) -> None:
+        """Hold a vehicle at ``speed`` [m/s]; -1 hands control back to SUMO."""
+        libsumo.vehicle.setSpeed(veh_id, speed)
+
+    def slow_down(self, veh_id: str, speed: float, duration_s: float) -> None:
+        """Change speed linearly to ``speed`` [m/s] over ``duration_s`` [s]."""
+        libsumo.vehicle.slowDown(veh_id, speed, duration_s)
+
+    def set_decel(self, veh_id: str, decel: float) -> None:
+        """Set a vehicle's maximum comfortable deceleration [m/s^2]."""
+        libsumo.vehicle.setDecel(veh_id, decel)
+        libsumo.vehicle.setEmergencyDecel(veh_id, max(decel, 9.0))
+
+    def set_max_speed(self, veh_id: str, speed: float) -> None:
+        """Set a vehicle's maximum speed [m/s]."""
+        libsumo.vehicle.setMaxSpeed(veh_id, speed)
+
+    def change_lane(self, veh_id: str, lane_index: int, duration_s: float) -> None:
+        """Ask a vehicle to change to ``lane_index`` and stay there for ``duration_s`` [s]."""
+        libsumo.vehicle.changeLane(veh_id, lane_index, duration_s)
+
+    def set_lane_change_mode(self, veh_id: str, mode: int) -> None:
+        """SUMO lane-change mode bitset (0 = no autonomous lane changes)."""
+        libsumo.vehicle.setLaneChangeMode(veh_id, mode)
+
+    def set_speed_mode(self, veh_id: str, mode: int) -> None:
+        """SUMO speed mode bitset (31 = all checks, 0 = none)."""
+        libsumo.vehicle.setSpeedMode(veh_id, mode)
+
+    def vehicle_ids(self) -> tuple[str, ...]:
+        """Ids of all vehicles in the simulation (the ego included)."""
+        return tuple(libsumo.vehicle.getIDList())
+
+    def has_vehicle(self, veh_id: str) -> bool:
+        """Whether ``veh_id`` is currently in the simulation."""
+        return veh_id in libsumo.vehicle.getIDList()
+
+    def vehicle_pose(self, veh_id: str) -> tuple[float, float, float, float]:
+        """Centre ``(x, y)`` [m], heading [rad], speed [m/s] of a vehicle."""
+        fx, fy = libsumo.vehicle.getPosition(veh_id)
+        h = nav_to_heading(libsumo.vehicle.getAngle(veh_id))
+        half = 0.5 * libsumo.vehicle.getLength(veh_id)
+        return fx - half * math.cos(h), fy - half * math.sin(h), h, libsumo.vehicle.getSpeed(
+            veh_id)
+
+    def vehicle_lane(self, veh_id: str) -> tuple[str, int, float]:
+        """Edge id, lane index and lane position [m, front bumper] of a vehicle."""
+        v = libsumo.vehicle
+        return v.getRoadID(veh_id), v.getLaneIndex(veh_id), v.getLanePosition(veh_id)
+
+    def leader(self, veh_id: str, dist: float = 200.0) -> tuple[str, float] | None:
+        """The vehicle ahead on the same lane within ``dist`` [m]: (id, gap [m]) or None."""
+        res = libsumo.vehicle.getLeader(veh_id, dist)
+        if not res or not res[0]:
+            return None
+        return str(res[0]), float(res[1])
+
+    def pending_count(self) -> int:
+        """Vehicles added but not yet inserted (their place was taken)."""
+        return int(libsumo.simulation.getMinExpectedNumber()) - len(libsumo.vehicle.getIDList())
