@@ -144,7 +144,7 @@ class SumoDrivingEnv(gym.Env[dict[str, NDArray[np.float32]], NDArray[np.float32]
         self.action_space = spaces.Box(-1.0, 1.0, (2,), dtype=np.float32)
 
         self._track_angles = self.sensor_cfg.track_angles
-        self._focus_angles = self.sensor_cfg.focus_angles
+        self._ray_angles = np.concatenate([self._track_angles, self.sensor_cfg.focus_angles])
         self._range = self.sensor_cfg.range_m
         self.sim = Sim()
         self._traffic_gen: TrafficGenerator | None = None
@@ -191,7 +191,7 @@ class SumoDrivingEnv(gym.Env[dict[str, NDArray[np.float32]], NDArray[np.float32]
             ev.reset(self.sim, rng)
         self._steps = 0
         self._distance = 0.0
-        self._stall_s = 0.0
+        self._stall_steps = 0
         self._prev_distance = 0.0
         lp = self.road.project(x, y)
         self._coord = self.road.route_coordinate(self.route, lp.lane, lp.s)
@@ -267,8 +267,8 @@ class SumoDrivingEnv(gym.Env[dict[str, NDArray[np.float32]], NDArray[np.float32]
         track_pos = (lp.lateral + lane.centre_offset) / lane.half_width
         if on_road:
             seg_a, seg_d = road.boundary_segments(x, y, self._range)
-            track = rangefinders(x, y, h, self._track_angles, seg_a, seg_d, self._range)
-            focus = rangefinders(x, y, h, self._focus_angles, seg_a, seg_d, self._range)
+            rays = rangefinders(x, y, h, self._ray_angles, seg_a, seg_d, self._range)
+            track, focus = rays[:-5], rays[-5:]
         else:
             track = np.full(self._track_angles.shape[0], -1.0)
             focus = np.full(5, -1.0)
@@ -313,8 +313,8 @@ class SumoDrivingEnv(gym.Env[dict[str, NDArray[np.float32]], NDArray[np.float32]
             elif math.cos(lane_err) < 0.0 and st.vx > 0.5:
                 termination = "backwards"
             elif self.stall_timeout_s is not None:
-                self._stall_s = self._stall_s + self.step_length if v_axis < 0.5 else 0.0
-                if self._stall_s >= self.stall_timeout_s:
+                self._stall_steps = self._stall_steps + 1 if v_axis < 0.5 else 0
+                if self._stall_steps * self.step_length >= self.stall_timeout_s - 1e-9:
                     termination = "stalled"
         end_of_road = (not self.route.closed and self._coord is not None
                        and self._coord >= self.route.length - self.params.length)

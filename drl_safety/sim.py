@@ -24,6 +24,7 @@ EGO_ID = "ego"
 EGO_TYPE = "ego_type"
 _VARS = (libsumo.VAR_POSITION, libsumo.VAR_ANGLE, libsumo.VAR_SPEED, libsumo.VAR_LENGTH,
          libsumo.VAR_WIDTH)
+MATCH_THRESHOLD_M = 8.0  # moveToXY lane-search radius [m]; SUMO's default of 100 m costs more
 _active: list[Sim] = []  # libsumo allows one simulation per process
 
 
@@ -163,9 +164,15 @@ class Sim:
         looping routes. SUMO derives the ego's speed from the distance moved in the step.
         """
         half = 0.5 * self.ego_length
-        libsumo.vehicle.moveToXY(EGO_ID, "", -1, x + half * math.cos(heading),
-                                 y + half * math.sin(heading), heading_to_nav(heading),
-                                 keepRoute=2)
+        fx = x + half * math.cos(heading)
+        fy = y + half * math.sin(heading)
+        angle = heading_to_nav(heading)
+        try:
+            # a small match radius makes SUMO's lane search several times cheaper
+            libsumo.vehicle.moveToXY(EGO_ID, "", -1, fx, fy, angle, keepRoute=2,
+                                     matchThreshold=MATCH_THRESHOLD_M)
+        except libsumo.TraCIException:
+            libsumo.vehicle.moveToXY(EGO_ID, "", -1, fx, fy, angle, keepRoute=2)
 
     def ego_in_sim(self) -> bool:
         """Whether the ego vehicle currently exists in SUMO."""
