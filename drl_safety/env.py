@@ -35,7 +35,7 @@ from drl_safety.vehicle import VehicleModel, VehicleParams, VehicleState
 
 REWARDS = ("paper", "gym_torcs", "progress")
 REWARD_SCALE = 3.6 / 150.0  # the paper: speed [km/h] / 150 -> one-step reward in about [0, 2]
-GAP_EXACT_M = 15.0  # footprint distances computed exactly within this centre distance [m]
+CONTACT_CHECK_M = 1.0  # exact footprint test for pairs closer than this (parallel estimate) [m]
 
 
 class Event(Protocol):
@@ -360,14 +360,27 @@ class SumoDrivingEnv(gym.Env[dict[str, NDArray[np.float32]], NDArray[np.float32]
 
     def _interactions(self, st: VehicleState, nb: Neighbours, dist: FloatArray,
                       ) -> tuple[float, float, bool]:
-        """Min footprint gap [m], min time-to-collision [s], and whether the ego collided."""
+        """Min footprint gap [m], min time-to-collision [s], and whether the ego collided.
+
+        Gaps use the ego-frame separation of the two footprints, exact for parallel vehicles;
+        pairs closer than ``CONTACT_CHECK_M`` get the exact oriented-rectangle (SAT) test and
+        distance. TTC counts vehicles in the ego's path (lateral overlap) that close in on it.
+        """
         if nb.xy.shape[0] == 0:
             return math.inf, math.inf, EGO_ID in self.sim.colliding_ids()
         p = self.params
-        half_sum = 0.5 * (p.length + nb.length)
-        gaps = dist - half_sum  # exact for vehicles in line; refined below when close
-        near = np.flatnonzero(dist < GAP_EXACT_M)
+        c, s = math.cos(st.psi), math.sin(st.psi)
+        dx = nb.xy[:, 0] - st.x
+        dy = nb.xy[:, 1] - st.y
+        lon = c * dx + s * dy
+        lat = c * dy - s * dx
+        half_l = 0.5 * (p.length + nb.length)
+        half_w = 0.5 * (p.width + nb.width)
+        lon_gap = np.abs(lon) - half_l
+        lat_gap = np.abs(lat) - half_w
+        gaps = np.hypot(np.maximum(lon_gap, 0.0), np.maximum(lat_gap, 0.0))
         collided = False
+        near = np.flatnonzero(gaps < CONTACT_CHECK_M)
         if near.size:
             ego_r = rect_corners(np.array(st.x), np.array(st.y), np.array(st.psi),
                                  np.array(p.length), np.array(p.width))
@@ -377,21 +390,10 @@ class SumoDrivingEnv(gym.Env[dict[str, NDArray[np.float32]], NDArray[np.float32]
             collided = bool(rects_overlap(ego_r, opp_r).any())
         if not collided:
             collided = EGO_ID in self.sim.colliding_ids()
-        # time to collision with vehicles in the ego's path (longitudinal, ego frame)
-        c, s = math.cos(st.psi), math.sin(st.psi)
-        dx = nb.xy[:, 0] - st.x
-        dy = nb.xy[:, 1] - st.y
-        lon = c * dx + s * dy
-        lat = -s * dx + c * dy
-        ovx = nb.speed * np.cos(nb.heading)
-        ovy = nb.speed * np.sin(nb.heading)
-        evx = st.vx * c - st.vy * s
-        evy = st.vx * s + st.vy * c
-        rel_lon = c * (ovx - evx) + s * (ovy - evy)  # opponent's longitudinal speed rel. to ego
-        in_path = np.abs(lat) < 0.5 * (p.width + nb.width) + 0.3
+        # relative longitudinal speed of each opponent in the ego frame
+        rel_lon = nb.speed * np.cos(nb.heading - st.psi) - st.vx
         closing = np.where(lon > 0, -rel_lon, rel_lon)
-        lon_gap = np.abs(lon) - half_sum
-        ok = in_path & (closing > 0.05)
+        ok = (lat_gap < 0.3) & (closing > 0.05)
         ttc = float(np.min(np.maximum(lon_gap[ok], 0.0) / closing[ok])) if ok.any() else math.inf
         return float(np.min(gaps)), ttc, collided
 

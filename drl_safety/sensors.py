@@ -95,7 +95,17 @@ class SensorConfig:
 
 def rangefinders(x: float, y: float, heading: float, rel_angles: FloatArray,
                  seg_a: FloatArray, seg_d: FloatArray, range_m: float) -> FloatArray:
-    """Distances [m] from ``(x, y)`` along heading-relative rays to the road boundary."""
+    """Distances [m] from ``(x, y)`` along heading-relative rays to the road boundary.
+
+    When every ray points within +-90 degrees of the heading, segments wholly behind the car
+    cannot be hit and are dropped before the (rays x segments) intersection.
+    """
+    if seg_a.shape[0] > 32 and float(np.max(np.abs(rel_angles))) <= 0.5 * math.pi:
+        c, s = math.cos(heading), math.sin(heading)
+        ahead0 = (seg_a[:, 0] - x) * c + (seg_a[:, 1] - y) * s
+        ahead1 = ahead0 + seg_d[:, 0] * c + seg_d[:, 1] * s
+        keep = (ahead0 >= 0.0) | (ahead1 >= 0.0)
+        seg_a, seg_d = seg_a[keep], seg_d[keep]
     return ray_cast(x, y, rel_angles + heading, seg_a, seg_d, range_m)
 
 

@@ -198,14 +198,16 @@ class Sim:
         if not res:
             return _EMPTY, ego
         ids = tuple(res)
-        vals = list(res.values())
-        pos = np.array([v[libsumo.VAR_POSITION] for v in vals], dtype=float)
-        heading = np.radians(90.0 - np.array([v[libsumo.VAR_ANGLE] for v in vals], dtype=float))
-        length = np.array([v[libsumo.VAR_LENGTH] for v in vals], dtype=float)
-        width = np.array([v[libsumo.VAR_WIDTH] for v in vals], dtype=float)
-        speed = np.array([v[libsumo.VAR_SPEED] for v in vals], dtype=float)
+        pos, ang, spd, lng, wid = (libsumo.VAR_POSITION, libsumo.VAR_ANGLE, libsumo.VAR_SPEED,
+                                   libsumo.VAR_LENGTH, libsumo.VAR_WIDTH)
+        arr = np.array([(*v[pos], v[ang], v[spd], v[lng], v[wid]) for v in res.values()],
+                       dtype=float)
+        heading = np.radians(90.0 - arr[:, 2])
+        speed, length, width = arr[:, 3], arr[:, 4], arr[:, 5]
         half = 0.5 * length
-        xy = pos - np.stack([half * np.cos(heading), half * np.sin(heading)], axis=1)
+        xy = np.empty((arr.shape[0], 2))
+        xy[:, 0] = arr[:, 0] - half * np.cos(heading)
+        xy[:, 1] = arr[:, 1] - half * np.sin(heading)
         return Neighbours(ids, xy, heading, speed, length, width), ego
 
     def colliding_ids(self) -> tuple[str, ...]:
