@@ -55,6 +55,7 @@ class EgoStart:
     speed_mps: float = 0.0
     lateral_offset_m: float = 0.0  # from the lane centre, left positive
     random: bool = False  # uniform position along the route (loops) and random lane
+    speed_max_mps: float | None = None  # with random: speed uniform in [speed_mps, this]
 
 
 class SumoDrivingEnv(gym.Env[dict[str, NDArray[np.float32]], NDArray[np.float32]]):
@@ -77,6 +78,7 @@ class SumoDrivingEnv(gym.Env[dict[str, NDArray[np.float32]], NDArray[np.float32]
         ego_start_pos_m: float = 0.0,
         ego_lateral_offset_m: float = 0.0,
         random_start: bool = False,
+        ego_speed_max: float | None = None,
         traffic: TrafficSpec | None = None,
         events: Sequence[Event] = (),
         step_length: float = 0.1,
@@ -109,6 +111,10 @@ class SumoDrivingEnv(gym.Env[dict[str, NDArray[np.float32]], NDArray[np.float32]
                 raise ConfigError(src, key, val, "must be finite")
         if ego_speed < 0:
             raise ConfigError(src, "ego_speed", ego_speed, "must be >= 0")
+        if ego_speed_max is not None and not (math.isfinite(ego_speed_max)
+                                              and ego_speed_max >= ego_speed):
+            raise ConfigError(src, "ego_speed_max", ego_speed_max,
+                              "must be finite and >= ego_speed")
         if stall_timeout_s is not None and not stall_timeout_s > 0:
             raise ConfigError(src, "stall_timeout_s", stall_timeout_s, "must be > 0 or None")
         self.sensor_cfg = SensorConfig(
@@ -127,7 +133,7 @@ class SumoDrivingEnv(gym.Env[dict[str, NDArray[np.float32]], NDArray[np.float32]
             raise ConfigError(src, "ego_lane", ego_lane,
                               f"edge {self.route.edges[0]!r} has lanes 0..{len(lanes0) - 1}")
         self.start = EgoStart(ego_start_pos_m, ego_lane, ego_speed, ego_lateral_offset_m,
-                              random_start)
+                              random_start, ego_speed_max)
         self.traffic = traffic
         self.events = tuple(events)
         self.step_length = float(step_length)
@@ -177,9 +183,12 @@ class SumoDrivingEnv(gym.Env[dict[str, NDArray[np.float32]], NDArray[np.float32]
             x, y, h = self.road.route_pose(self.route, coord + 0.5 * self.params.length, lane)
         x -= st.lateral_offset_m * math.sin(h)
         y += st.lateral_offset_m * math.cos(h)
-        self.state = self.model.reset(x, y, h, st.speed_mps)
+        speed = st.speed_mps
+        if st.random and st.speed_max_mps is not None:
+            speed = float(rng.uniform(st.speed_mps, st.speed_max_mps))
+        self.state = self.model.reset(x, y, h, speed)
         edges = self._ego_sumo_route(coord)
-        self.sim.add_ego(edges, lane=lane, x=x, y=y, heading=h, speed=st.speed_mps,
+        self.sim.add_ego(edges, lane=lane, x=x, y=y, heading=h, speed=speed,
                          length=self.params.length, width=self.params.width,
                          sumo_driven=self.ego_driver == "sumo")
         if self.traffic is not None:

@@ -424,14 +424,14 @@ TEST_SEGMENTS: tuple[Segment, ...] = (
 def train_circuit() -> NetSpec:
     """Training loop: ~3.7 km, 3 lanes, 25 m/s, CCW, radii 80-600 m, two right-handers."""
     return _loop(
-        "train_circuit", TRAIN_SEGMENTS, direction=1, edge_prefix="tr", num_lanes=3, speed=25.0
+        "train_circuit", TRAIN_SEGMENTS, direction=1, edge_prefix="tr", num_lanes=3, speed=CIRCUIT_SPEED
     )
 
 
 def test_circuit() -> NetSpec:
     """Evaluation loop (never trained on): ~2.8 km, 3 lanes, 25 m/s, clockwise, radii 75-500 m."""
     return _loop(
-        "test_circuit", TEST_SEGMENTS, direction=-1, edge_prefix="ts", num_lanes=3, speed=25.0
+        "test_circuit", TEST_SEGMENTS, direction=-1, edge_prefix="ts", num_lanes=3, speed=CIRCUIT_SPEED
     )
 
 
@@ -460,6 +460,8 @@ RAMP_SEGMENTS: tuple[Segment, ...] = (
 """on-ramp turtle; it ends alongside the main road, at the centre of merge-lane 0."""
 
 HIGHWAY_SPEED: float = 33.33  # [m/s] main carriageway
+# [m/s] circuits: 80 km/h, which the tightest curve (R 75 m) admits within the car's grip
+CIRCUIT_SPEED = 22.22
 RAMP_SPEED: float = 22.22  # [m/s] on-ramp
 
 

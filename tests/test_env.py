@@ -229,7 +229,7 @@ def test_sumo_driver_mode_follows_sumo(env_factory) -> None:
         if term or trunc:
             break
     assert not term and info["distance_m"] > 500.0  # SUMO drove the ego 30 s along the loop
-    assert info["speed_mps"] > 20.0  # near the 25 m/s limit
+    assert info["speed_mps"] > 18.0  # near the 22.22 m/s limit
     assert abs(info["lane_offset_m"]) < 0.3
 
 

@@ -162,8 +162,8 @@ def test_every_builtin_net_loads_with_the_documented_edges(
 @pytest.mark.parametrize(
     ("name", "edges", "lanes", "speed"),
     [
-        ("train_circuit", TRAIN_EDGES, 3, 25.0),
-        ("test_circuit", TEST_EDGES, 3, 25.0),
+        ("train_circuit", TRAIN_EDGES, 3, 22.22),
+        ("test_circuit", TEST_EDGES, 3, 22.22),
         ("circle", CIRCLE_EDGES, 2, 13.89),
     ],
 )
