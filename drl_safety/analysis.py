@@ -1,0 +1,352 @@
+"""Analysis of batch results: summary tables with confidence intervals, plots, weight sweeps.
+
+Rates (collision, off-road) come with 95% Wilson score intervals; the min-TTC and min-gap
+distributions are summarised by their median and 10th percentile, taken as empirical quantiles
+(``inverted_cdf``: always one of the observed values, so an episode without any opponent, whose
+minimum is inf, is counted rather than turned into NaN by interpolation). Only rows with status
+``ok`` enter the statistics; the others are counted in ``failed``. Plots are PNGs drawn with
+matplotlib's Agg renderer.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections.abc import Sequence
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+from matplotlib.figure import Figure
+from tabulate import tabulate
+
+from drl_safety.batch import Job, trace_name
+from drl_safety.controllers import BlendConfig
+from drl_safety.scenario import Scenario
+
+#: Two-sided 95% standard normal quantile.
+Z95 = 1.959963984540054
+
+#: Controller label prefix of weight-sweep variants of the blend.
+SWEEP_PREFIX = "blend["
+
+#: Columns of :func:`summarize`, in order.
+SUMMARY_COLUMNS: tuple[str, ...] = (
+    "scenario",
+    "controller",
+    "alpha",
+    "beta",
+    "gamma",
+    "episodes",
+    "failed",
+    "collision_rate",
+    "collision_ci_lo",
+    "collision_ci_hi",
+    "off_road_rate",
+    "off_road_ci_lo",
+    "off_road_ci_hi",
+    "mean_speed_mps",
+    "mean_distance_m",
+    "min_ttc_median_s",
+    "min_ttc_p10_s",
+    "min_gap_median_m",
+    "min_gap_p10_m",
+    "mean_abs_lane_offset_m",
+    "apf_active_frac",
+)
+
+
+def wilson_interval(successes: int, n: int, z: float = Z95) -> tuple[float, float]:
+    """Wilson score interval of a binomial proportion ``successes / n`` (default 95%).
+
+    (p + z^2/2n -+ z sqrt(p(1-p)/n + z^2/4n^2)) / (1 + z^2/n), clipped to [0, 1];
+    (nan, nan) when n == 0.
+    """
+    if n < 0 or not 0 <= successes <= n:
+        raise ValueError(f"need 0 <= successes <= n, got successes={successes}, n={n}")
+    if n == 0:
+        return math.nan, math.nan
+    p = successes / n
+    z2 = z * z
+    centre = p + z2 / (2 * n)
+    half = z * math.sqrt(p * (1 - p) / n + z2 / (4 * n * n))
+    denom = 1 + z2 / n
+    return max(0.0, (centre - half) / denom), min(1.0, (centre + half) / denom)
+
+
+def _quantile(values: pd.Series, q: float) -> float:
+    """Empirical quantile (inverted CDF; inf values allowed), nan for no values."""
+    x = values.to_numpy(dtype=float)
+    if x.size == 0:
+        return math.nan
+    return float(np.quantile(x, q, method="inverted_cdf"))
+
+
+def load_results(path: str | Path) -> pd.DataFrame:
+    """Read a batch results CSV (see drl_safety.batch.COLUMNS)."""
+    return pd.read_csv(path, dtype={"error": str, "termination": str})
+
+
+def _rate_columns(name: str, flags: pd.Series) -> dict[str, float]:
+    """Rate and Wilson CI of a 0/1 column."""
+    k, n = int(flags.sum()), int(flags.size)
+    lo, hi = wilson_interval(k, n)
+    return {
+        f"{name}_rate": k / n if n else math.nan,
+        f"{name}_ci_lo": lo,
+        f"{name}_ci_hi": hi,
+    }
+
+
+def summarize(
+    results: pd.DataFrame, by: Sequence[str] = ("scenario", "controller")
+) -> pd.DataFrame:
+    """One row per group (default scenario x controller) with :data:`SUMMARY_COLUMNS`."""
+    rows = []
+    for key, group in results.groupby(list(by), sort=False):
+        ok = group[group["status"] == "ok"]
+        keys = dict(zip(by, key if isinstance(key, tuple) else (key,), strict=True))
+        rows.append(
+            {
+                **keys,
+                "alpha": group["alpha"].iloc[0],
+                "beta": group["beta"].iloc[0],
+                "gamma": group["gamma"].iloc[0],
+                "episodes": len(ok),
+                "failed": len(group) - len(ok),
+                **_rate_columns("collision", ok["collision"]),
+                **_rate_columns("off_road", ok["off_road"]),
+                "mean_speed_mps": ok["mean_speed_mps"].mean(),
+                "mean_distance_m": ok["distance_m"].mean(),
+                "min_ttc_median_s": _quantile(ok["min_ttc_s"], 0.5),
+                "min_ttc_p10_s": _quantile(ok["min_ttc_s"], 0.1),
+                "min_gap_median_m": _quantile(ok["min_gap_m"], 0.5),
+                "min_gap_p10_m": _quantile(ok["min_gap_m"], 0.1),
+                "mean_abs_lane_offset_m": ok["mean_abs_lane_offset_m"].mean(),
+                "apf_active_frac": ok["apf_active_frac"].mean(),
+            }
+        )
+    columns = [c for c in SUMMARY_COLUMNS if c not in ("scenario", "controller")]
+    return pd.DataFrame(rows, columns=[*by, *columns])
+
+
+def summary_table(summary: pd.DataFrame) -> str:
+    """The summary as a GitHub Markdown table: rates as percentages with their CIs."""
+    table = pd.DataFrame(
+        {
+            "scenario": summary["scenario"],
+            "controller": summary["controller"],
+            "n": summary["episodes"],
+            "failed": summary["failed"],
+            "collision % [95% CI]": [
+                _pct(r, lo, hi)
+                for r, lo, hi in summary[
+                    ["collision_rate", "collision_ci_lo", "collision_ci_hi"]
+                ].itertuples(index=False)
+            ],
+            "off-road % [95% CI]": [
+                _pct(r, lo, hi)
+                for r, lo, hi in summary[
+                    ["off_road_rate", "off_road_ci_lo", "off_road_ci_hi"]
+                ].itertuples(index=False)
+            ],
+            "speed m/s": summary["mean_speed_mps"].round(2),
+            "distance m": summary["mean_distance_m"].round(1),
+            "TTC med / p10 s": [
+                f"{a:.2f} / {b:.2f}"
+                for a, b in zip(summary["min_ttc_median_s"], summary["min_ttc_p10_s"], strict=True)
+            ],
+            "gap med / p10 m": [
+                f"{a:.2f} / {b:.2f}"
+                for a, b in zip(summary["min_gap_median_m"], summary["min_gap_p10_m"], strict=True)
+            ],
+            "lane offset m": summary["mean_abs_lane_offset_m"].round(3),
+            "APF active": summary["apf_active_frac"].round(2),
+        }
+    )
+    return tabulate(table, headers="keys", tablefmt="github", showindex=False)
+
+
+def _pct(rate: float, lo: float, hi: float) -> str:
+    """``12.5 [5.1, 27.3]`` (percent), or ``-`` without episodes."""
+    if math.isnan(rate):
+        return "-"
+    return f"{100 * rate:.1f} [{100 * lo:.1f}, {100 * hi:.1f}]"
+
+
+def _save(fig: Figure, path: Path) -> Path:
+    """Save a figure as PNG (matplotlib's Agg renderer; no pyplot, no GUI backend)."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=120, bbox_inches="tight")
+    return path
+
+
+def plot_collision_rates(summary: pd.DataFrame, path: Path) -> Path:
+    """Grouped bars: collision rate per scenario (groups) and controller (bars), Wilson CIs."""
+    scenarios = list(dict.fromkeys(summary["scenario"]))
+    controllers = list(dict.fromkeys(summary["controller"]))
+    width = 0.8 / max(len(controllers), 1)
+    fig = Figure(figsize=(max(6.0, 0.9 * len(scenarios) + 2.0), 4.5))
+    ax = fig.subplots()
+    x = np.arange(len(scenarios))
+    for j, name in enumerate(controllers):
+        part = summary[summary["controller"] == name].set_index("scenario").reindex(scenarios)
+        rate = part["collision_rate"].to_numpy(float)
+        err = np.vstack([rate - part["collision_ci_lo"], part["collision_ci_hi"] - rate])
+        ax.bar(
+            x + (j - (len(controllers) - 1) / 2) * width,
+            rate,
+            width,
+            yerr=err,
+            capsize=2,
+            label=name,
+        )
+    ax.set_xticks(x, scenarios, rotation=35, ha="right")
+    ax.set_ylim(0.0, 1.05)
+    ax.set_ylabel("collision rate (95% Wilson CI)")
+    ax.set_title("Collision rate by scenario and controller")
+    ax.legend(title="controller", fontsize="small", loc="upper left", bbox_to_anchor=(1.0, 1.0))
+    ax.grid(axis="y", alpha=0.3)
+    return _save(fig, path)
+
+
+def pooled_by_controller(results: pd.DataFrame) -> pd.DataFrame:
+    """Per controller over all scenarios: collision rate (Wilson CI), mean speed (95% CI)."""
+    rows = []
+    for name, group in results.groupby("controller", sort=False):
+        ok = group[group["status"] == "ok"]
+        speed = ok["mean_speed_mps"].to_numpy(float)
+        half = Z95 * speed.std(ddof=1) / math.sqrt(speed.size) if speed.size > 1 else math.nan
+        rows.append(
+            {
+                "controller": name,
+                "alpha": group["alpha"].iloc[0],
+                "beta": group["beta"].iloc[0],
+                "gamma": group["gamma"].iloc[0],
+                "episodes": len(ok),
+                **_rate_columns("collision", ok["collision"]),
+                "mean_speed_mps": float(speed.mean()) if speed.size else math.nan,
+                "speed_ci_half_mps": half,
+            }
+        )
+    return pd.DataFrame(rows)
+
+
+def plot_speed_safety(pooled: pd.DataFrame, path: Path) -> Path:
+    """Mean speed vs collision rate per controller (pooled over scenarios), with 95% CIs."""
+    fig = Figure(figsize=(6.0, 4.5))
+    ax = fig.subplots()
+    rate, lo, hi, speed, half = (
+        pooled[c].to_numpy(float)
+        for c in (
+            "collision_rate",
+            "collision_ci_lo",
+            "collision_ci_hi",
+            "mean_speed_mps",
+            "speed_ci_half_mps",
+        )
+    )
+    for i, name in enumerate(pooled["controller"]):
+        ax.errorbar(
+            speed[i],
+            rate[i],
+            xerr=half[i],
+            yerr=[[rate[i] - lo[i]], [hi[i] - rate[i]]],
+            fmt="o",
+            capsize=3,
+            label=str(name),
+        )
+    ax.set_xlabel("mean speed [m/s] (95% CI of the mean)")
+    ax.set_ylabel("collision rate (95% Wilson CI)")
+    ax.set_ylim(-0.02, 1.02)
+    ax.set_title("Speed-safety trade-off (all scenarios pooled)")
+    ax.legend(title="controller", fontsize="small")
+    ax.grid(alpha=0.3)
+    return _save(fig, path)
+
+
+# ---------------------------------------------------------------------------------- sweep
+def simplex_grid(step: float) -> list[tuple[float, float, float]]:
+    """All (alpha, beta, gamma) with alpha + beta + gamma = 1 on a grid of ``step``.
+
+    ``1 / step`` must be an integer (within 1e-9), e.g. 0.25 gives 15 points.
+    """
+    if not 0.0 < step <= 1.0:
+        raise ValueError(f"step must be in (0, 1], got {step}")
+    n = round(1.0 / step)
+    if abs(n * step - 1.0) > 1e-9:
+        raise ValueError(f"1 / step must be an integer, got step = {step}")
+    return [(i / n, j / n, (n - i - j) / n) for i in range(n + 1) for j in range(n + 1 - i)]
+
+
+def sweep_label(weights: tuple[float, float, float]) -> str:
+    """Controller label of a sweep point, e.g. ``blend[0.50,0.25,0.25]``."""
+    return SWEEP_PREFIX + ",".join(f"{w:.2f}" for w in weights) + "]"
+
+
+def sweep_variant(scenario: Scenario, weights: tuple[float, float, float]) -> Scenario:
+    """The scenario with its blend weights replaced by ``weights`` (alpha, beta, gamma)."""
+    alpha, beta, gamma = weights
+    blend = BlendConfig(alpha=alpha, beta=beta, gamma=gamma)
+    controller = dataclasses.replace(scenario.controller, blend=blend)
+    return dataclasses.replace(scenario, controller=controller)
+
+
+def sweep_jobs(
+    scenarios: Sequence[Scenario],
+    step: float,
+    seeds: Sequence[int],
+    *,
+    policy_path: Path | None = None,
+    traces_dir: Path | None = None,
+) -> list[Job]:
+    """Batch jobs of the blend at every weight triple of :func:`simplex_grid`."""
+    jobs = []
+    for scenario in scenarios:
+        for weights in simplex_grid(step):
+            label = sweep_label(weights)
+            variant = sweep_variant(scenario, weights)
+            for seed in seeds:
+                trace = (
+                    None
+                    if traces_dir is None
+                    else traces_dir / trace_name(scenario.name, label, seed)
+                )
+                jobs.append(Job(variant, label, "blend", seed, policy_path, trace))
+    return jobs
+
+
+def pareto_mask(collision_rate: np.ndarray, speed: np.ndarray) -> np.ndarray:
+    """True for points no other point dominates (collision rate <= and speed >=, one strict)."""
+    c = np.asarray(collision_rate, float)
+    v = np.asarray(speed, float)
+    better_eq = (c[None, :] <= c[:, None]) & (v[None, :] >= v[:, None])
+    strict = (c[None, :] < c[:, None]) | (v[None, :] > v[:, None])
+    return ~np.any(better_eq & strict, axis=1)
+
+
+def plot_pareto(pooled: pd.DataFrame, path: Path) -> Path:
+    """Sweep points (collision rate vs mean speed) with the Pareto front and weight labels."""
+    mask = pareto_mask(pooled["collision_rate"].to_numpy(), pooled["mean_speed_mps"].to_numpy())
+    fig = Figure(figsize=(7.0, 5.0))
+    ax = fig.subplots()
+    ax.scatter(pooled["mean_speed_mps"], pooled["collision_rate"], c="0.6", label="weights")
+    front = pooled[mask].sort_values("mean_speed_mps")
+    ax.plot(front["mean_speed_mps"], front["collision_rate"], "o-", c="C3", label="Pareto front")
+    weights = pooled[["alpha", "beta", "gamma"]].to_numpy(float)
+    points = pooled[["mean_speed_mps", "collision_rate"]].to_numpy(float)
+    for (alpha, beta, gamma), (x, y) in zip(weights, points, strict=True):
+        ax.annotate(
+            f"{alpha:.2f}/{beta:.2f}/{gamma:.2f}",
+            (x, y),
+            fontsize=6,
+            textcoords="offset points",
+            xytext=(3, 3),
+        )
+    ax.set_xlabel("mean speed [m/s]")
+    ax.set_ylabel("collision rate")
+    ax.set_ylim(-0.02, max(0.1, float(pooled["collision_rate"].max()) + 0.05))
+    ax.set_title("Blend weight sweep (labels: alpha/beta/gamma)")
+    ax.legend(fontsize="small")
+    ax.grid(alpha=0.3)
+    return _save(fig, path)

@@ -1,0 +1,144 @@
+"""Run one episode of a controller in an env and measure it (used by evaluate and batch).
+
+:func:`run_episode` drives any gymnasium env with the info keys of docs/ARCHITECTURE.md;
+:func:`make_env_for` and :func:`make_controller_for` build both from a
+:class:`~drl_safety.scenario.Scenario`.
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Mapping
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+import pandas as pd
+
+from drl_safety.controllers import Controller, make_controller
+from drl_safety.env import SumoDrivingEnv
+from drl_safety.metrics import EpisodeMetrics
+from drl_safety.scenario import Scenario
+
+#: Per-step info keys copied into a trace (renamed with their units where they lack one).
+TRACE_INFO_KEYS: tuple[tuple[str, str], ...] = (
+    ("sim_time_s", "t_s"),
+    ("x", "x_m"),
+    ("y", "y_m"),
+    ("heading", "heading_rad"),
+    ("speed_mps", "speed_mps"),
+    ("edge_id", "edge_id"),
+    ("lane_index", "lane_index"),
+    ("lane_offset_m", "lane_offset_m"),
+    ("min_gap_m", "min_gap_m"),
+    ("min_ttc_s", "min_ttc_s"),
+    ("lat_accel_mps2", "lat_accel_mps2"),
+    ("long_accel_mps2", "long_accel_mps2"),
+    ("n_opponents", "n_opponents"),
+)
+
+
+def controller_commands(controller: Controller) -> dict[str, Any] | None:
+    """The controller's ``last_commands`` plus its ``apf_active`` flag, where it has them."""
+    commands = getattr(controller, "last_commands", None)
+    active = getattr(controller, "apf_active", None)
+    if commands is None and active is None:
+        return None
+    merged: dict[str, Any] = dict(commands or {})
+    if active is not None:
+        merged["apf_active"] = bool(active)
+    return merged
+
+
+def _flat_columns(prefix: str, value: Any) -> dict[str, Any]:
+    """Trace columns of one command: (2,) -> _steer/_accel, scalar -> as is, else _0.._n."""
+    arr = np.asarray(value)
+    if arr.size == 2:
+        return {f"{prefix}_steer": float(arr.flat[0]), f"{prefix}_accel": float(arr.flat[1])}
+    if arr.size == 1:
+        return {prefix: arr.item()}
+    return {f"{prefix}_{i}": v.item() for i, v in enumerate(arr.flat)}
+
+
+def _trace_row(
+    info: Mapping[str, Any], action: np.ndarray, reward: float, commands: Mapping[str, Any] | None
+) -> dict[str, Any]:
+    """One trace row: info values, the action, the reward and every command."""
+    row: dict[str, Any] = {new: info.get(key) for key, new in TRACE_INFO_KEYS}
+    row["reward"] = reward
+    row.update(_flat_columns("action", action))
+    for key, value in (commands or {}).items():
+        row.update(_flat_columns(key, value))
+    return row
+
+
+def run_episode(
+    env: gym.Env[Any, Any],
+    controller: Controller,
+    *,
+    seed: int,
+    max_steps: int | None = None,
+    trace: bool = False,
+) -> tuple[dict[str, Any], pd.DataFrame | None]:
+    """Run one episode and return its metrics record (and per-step trace if ``trace``).
+
+    Calls ``controller.reset(seed)`` and ``env.reset(seed=seed)``, then steps until the env
+    terminates or truncates, or ``max_steps`` steps were taken (termination "max_steps").
+    The record has the keys of :data:`drl_safety.metrics.METRIC_FIELDS`; the trace has one row
+    per step with the info values (t_s, x_m, y_m, speed_mps, lane_offset_m, ...), the action
+    (action_steer, action_accel), the reward and every command of ``last_commands``.
+    """
+    if max_steps is not None and max_steps < 1:
+        raise ValueError(f"max_steps must be >= 1 or None, got {max_steps}")
+    controller.reset(seed)
+    obs, info = env.reset(seed=seed)
+    metrics = EpisodeMetrics()
+    metrics.start(info)
+    rows: list[dict[str, Any]] = []
+    done = False
+    while not done and (max_steps is None or metrics.steps < max_steps):
+        action = controller.act(obs)
+        commands = controller_commands(controller)
+        acted_on = obs
+        obs, reward, terminated, truncated, info = env.step(action)
+        metrics.update(info, obs=acted_on, commands=commands)
+        if trace:
+            rows.append(_trace_row(info, action, float(reward), commands))
+        done = terminated or truncated
+    return metrics.record(), pd.DataFrame(rows) if trace else None
+
+
+def make_controller_for(
+    scenario: Scenario, name: str, policy_path: str | os.PathLike[str] | None = None
+) -> Controller:
+    """Build controller ``name`` with the scenario's weights and gains (``[controller]``)."""
+    cfg = scenario.controller
+    return make_controller(
+        name,
+        policy_path=policy_path,
+        blend=cfg.blend,
+        apf=cfg.apf,
+        tracking=cfg.tracking,
+        adaptive=cfg.adaptive,
+    )
+
+
+def make_env_for(scenario: Scenario, controller: Controller) -> SumoDrivingEnv:
+    """Build the env of a scenario for ``controller`` (SUMO drives the ego when the controller
+    says ``requires_sumo_driver``). The episode seed is given to ``env.reset``, not here."""
+    ego = scenario.ego
+    return SumoDrivingEnv(
+        net_file=scenario.net_file,
+        route_file=scenario.route_file,
+        ego_route=scenario.ego_route,
+        ego_lane=ego.lane,
+        ego_speed=ego.speed_mps,
+        ego_start_pos_m=ego.start_pos_m,
+        ego_lateral_offset_m=ego.lateral_offset_m,
+        random_start=ego.random_start,
+        traffic=scenario.traffic,
+        events=scenario.make_events(),
+        step_length=scenario.step_length_s,
+        max_steps=scenario.max_steps,
+        ego_driver="sumo" if getattr(controller, "requires_sumo_driver", False) else "python",
+    )
