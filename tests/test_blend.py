@@ -175,16 +175,32 @@ def test_adaptive_alpha_schedule() -> None:
 def test_adaptive_weights_far_near_midway() -> None:
     assert adaptive_weights(make_obs(s20=50.0)["opponents"], BASE, SCHEDULE) == (0.4, 0.3, 0.3)
     near = adaptive_weights(make_obs(s20=5.0)["opponents"], BASE, SCHEDULE)
-    assert near == pytest.approx((0.0, 0.5, 0.5))
-    # midway: alpha 0.2; freed 0.2 split 0.3 : 0.3 -> beta = gamma = 0.4
+    assert near == pytest.approx((0.0, 0.7, 0.3))  # all freed weight to the APF (apf_share 1)
+    # midway: alpha 0.2; freed 0.2 to the APF -> (0.2, 0.5, 0.3)
     mid = adaptive_weights(make_obs(s20=24.0)["opponents"], BASE, SCHEDULE)
-    assert mid == pytest.approx((0.2, 0.4, 0.4))
-    # unequal base ratio 0.2 : 0.4 -> freed 0.4 goes 1/3 and 2/3: (0, 0.2 + 0.1333, 0.4 + 0.2667)
+    assert mid == pytest.approx((0.2, 0.5, 0.3))
+    # apf_share 1/3: freed 0.4 goes 1/3 to beta and 2/3 to gamma: (0, 0.2 + 0.1333, 0.4 + 0.2667)
     skewed = adaptive_weights(
-        make_obs(s3=2.0)["opponents"], BlendConfig(alpha=0.4, beta=0.2, gamma=0.4), SCHEDULE
+        make_obs(s3=2.0)["opponents"], BlendConfig(alpha=0.4, beta=0.2, gamma=0.4),
+        AdaptiveBlendConfig(apf_share=1 / 3),
     )
     assert skewed == pytest.approx((0.0, 1 / 3, 2 / 3))
     assert sum(skewed) == pytest.approx(1.0)
+
+
+def test_adaptive_weights_follow_time_to_collision() -> None:
+    # an opponent 30 m ahead (distance risk 0.3125) closing at 10 m/s: TTC 3 s -> risk
+    # (5 - 3) / 3.5 = 0.5714 dominates; alpha = 0.4 * (1 - 0.5714)
+    assert adaptive_alpha(30.0, 0.4, SCHEDULE, ttc_s=3.0) == pytest.approx(0.4 * (1 - 2 / 3.5))
+    assert adaptive_alpha(30.0, 0.4, SCHEDULE, ttc_s=10.0) == pytest.approx(0.4 * (1 - 10 / 32))
+    assert adaptive_alpha(100.0, 0.4, SCHEDULE, ttc_s=1.0) == 0.0
+    ctrl = AdaptiveBlend(ConstantController(0.0, 1.0))
+    ctrl.act(make_obs(s18=31.0))
+    ctrl.act(make_obs(s18=30.0))  # closed 1 m in 0.1 s: TTC 3 s
+    assert ctrl.last_commands["weights"][0] == pytest.approx(0.4 * (1 - 2 / 3.5))
+    ctrl.reset()
+    ctrl.act(make_obs(s18=30.0))  # no previous observation: distance risk only
+    assert ctrl.last_commands["weights"][0] == pytest.approx(0.4 * (1 - 10 / 32))
 
 
 def test_adaptive_blend_acts_with_its_current_weights() -> None:
@@ -192,8 +208,8 @@ def test_adaptive_blend_acts_with_its_current_weights() -> None:
     obs = make_obs(s27=24.0)
     action = ctrl.act(obs)
     rec = ctrl.last_commands
-    assert rec["weights"] == pytest.approx([0.2, 0.4, 0.4])
-    expected = blend_commands(rec["learning"], rec["apf"], rec["tracking"], (0.2, 0.4, 0.4))
+    assert rec["weights"] == pytest.approx([0.2, 0.5, 0.3])
+    expected = blend_commands(rec["learning"], rec["apf"], rec["tracking"], (0.2, 0.5, 0.3))
     assert action == pytest.approx(expected, abs=1e-7)
     assert ctrl.act(make_obs()) == pytest.approx(
         Blend(ConstantController(0.5, 1.0)).act(make_obs())

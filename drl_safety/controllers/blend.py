@@ -11,19 +11,23 @@ where l is the learning controller, f the APF (apf.py) and p the path tracker (t
 part's command is clipped to [-1, 1] and so is the result. The safety part alone ("apf+tracking")
 is the same blend with weights (0, beta, gamma) renormalised to sum to 1 (default (0, 0.5, 0.5)).
 
-Risk-adaptive blend (``AdaptiveBlend``): the learning weight is scheduled on a risk distance
-``d_r`` = the minimum over the 36 opponent sectors, where sectors whose centre lies within
-``+-ahead_half_angle_deg`` of straight ahead have their distance divided by ``ahead_weight``
-(default 1: the plain nearest distance):
+Risk-adaptive blend (``AdaptiveBlend``): the learning weight is scheduled on a risk
+``r`` in [0, 1], the larger of a distance risk and a time-to-collision risk:
 
-    alpha(d_r) = alpha_max                       if d_r >= d_far_m  (default 40 m)
-               = alpha_min                       if d_r <= d_near_m (default 8 m)
-               = linear in d_r in between,
+- distance: ``d_r`` = the minimum over the 36 opponent sectors, where sectors whose centre lies
+  within ``+-ahead_half_angle_deg`` of straight ahead have their distance divided by
+  ``ahead_weight`` (default 1: the plain nearest distance);
+  ``r_d = clip((d_far_m - d_r) / (d_far_m - d_near_m), 0, 1)`` (40 m and 8 m by default);
+- time to collision: ``ttc = d_r / closing``, ``closing`` the decrease of ``d_r`` since the last
+  observation over ``step_s``; ``r_t = clip((ttc_far_s - ttc) / (ttc_far_s - ttc_near_s), 0, 1)``
+  (5 s and 1.5 s), 0 when not closing.
 
-with alpha_max the base blend's alpha (Table 1: 0.4) and alpha_min default 0. The freed weight
-``alpha_max - alpha`` goes to the APF and the tracker in the ratio beta : gamma of the base
-weights, so the three still sum to 1. With nobody within d_far_m it is exactly the paper's blend;
-close to an opponent the learning policy (trained without traffic) is phased out.
+Then ``alpha = alpha_max - r (alpha_max - alpha_min)``, with alpha_max the base blend's alpha
+(Table 1: 0.4) and alpha_min default 0. The freed weight ``alpha_max - alpha`` goes to the APF
+(a share ``apf_share``, default all of it) and the tracker (the rest), so the three still sum
+to 1. With nobody near and nobody closing in it is exactly the paper's blend; as risk grows the
+learning policy (trained without traffic) is phased out in favour of the APF, whose braking the
+tracker's speed-holding would otherwise cancel.
 
 Both blends record, every step, ``last_commands`` with keys "learning", "apf", "tracking",
 "blend" ((2,) float32 each: the clipped commands) and "weights" ((3,) float64: alpha, beta,
@@ -75,27 +79,25 @@ def risk_distance(distances: np.ndarray, cfg: AdaptiveBlendConfig) -> float:
     return float(np.where(ahead, d / cfg.ahead_weight, d).min())
 
 
-def adaptive_alpha(risk_distance_m: float, alpha_max: float, cfg: AdaptiveBlendConfig) -> float:
-    """Learning weight for a risk distance [m]: alpha_max beyond d_far_m, cfg.alpha_min within
-    d_near_m, linear in between."""
-    if risk_distance_m >= cfg.d_far_m:
-        return alpha_max
-    if risk_distance_m <= cfg.d_near_m:
-        return cfg.alpha_min
-    frac = (risk_distance_m - cfg.d_near_m) / (cfg.d_far_m - cfg.d_near_m)
-    return cfg.alpha_min + frac * (alpha_max - cfg.alpha_min)
+def adaptive_alpha(risk_distance_m: float, alpha_max: float, cfg: AdaptiveBlendConfig,
+                   ttc_s: float = math.inf) -> float:
+    """Learning weight for a risk distance [m] and time to collision [s] (module docstring)."""
+    r_d = (cfg.d_far_m - risk_distance_m) / (cfg.d_far_m - cfg.d_near_m)
+    r_t = (cfg.ttc_far_s - ttc_s) / (cfg.ttc_far_s - cfg.ttc_near_s)
+    risk = min(max(r_d, r_t, 0.0), 1.0)
+    return alpha_max - risk * (alpha_max - cfg.alpha_min)
 
 
-def adaptive_weights(distances: np.ndarray, base: BlendConfig, cfg: AdaptiveBlendConfig) -> Weights:
-    """(alpha, beta, gamma) for the 36 sector distances [m]: alpha from ``adaptive_alpha`` with
-    alpha_max = base.alpha; the weight freed goes to beta and gamma in the ratio base.beta :
-    base.gamma."""
-    alpha = adaptive_alpha(risk_distance(distances, cfg), base.alpha, cfg)
+def adaptive_weights(distances: np.ndarray, base: BlendConfig, cfg: AdaptiveBlendConfig,
+                     ttc_s: float = math.inf) -> Weights:
+    """(alpha, beta, gamma) for the 36 sector distances [m] and a time to collision [s]: alpha
+    from ``adaptive_alpha`` with alpha_max = base.alpha; the freed weight goes to beta (a share
+    ``cfg.apf_share``) and gamma (the rest)."""
+    alpha = adaptive_alpha(risk_distance(distances, cfg), base.alpha, cfg, ttc_s)
     freed = base.alpha - alpha
     if freed == 0.0:
         return base.alpha, base.beta, base.gamma
-    safety = base.beta + base.gamma
-    return alpha, base.beta * (1.0 + freed / safety), base.gamma * (1.0 + freed / safety)
+    return alpha, base.beta + cfg.apf_share * freed, base.gamma + (1.0 - cfg.apf_share) * freed
 
 
 class Blend:
@@ -198,10 +200,20 @@ class AdaptiveBlend(Blend):
         super().__init__(learning, base, apf, tracking, name)
         self.schedule = AdaptiveBlendConfig() if schedule is None else schedule
         check_adaptive(self.weights, self.schedule)
+        self._prev_risk_distance = math.inf
+
+    def reset(self, seed: int | None = None) -> None:
+        """Reset the parts and forget the last risk distance."""
+        super().reset(seed)
+        self._prev_risk_distance = math.inf
 
     def step_weights(self, obs: Mapping[str, np.ndarray]) -> Weights:
-        """Weights scheduled on this observation's opponent distances."""
-        return adaptive_weights(obs["opponents"], self.weights, self.schedule)
+        """Weights scheduled on this observation's opponent distances and their closing rate."""
+        d = risk_distance(obs["opponents"], self.schedule)
+        closing = (self._prev_risk_distance - d) / self.schedule.step_s
+        self._prev_risk_distance = d
+        ttc = d / closing if math.isfinite(closing) and closing > 1e-3 else math.inf
+        return adaptive_weights(obs["opponents"], self.weights, self.schedule, ttc)
 
 
 def check_adaptive(base: BlendConfig, schedule: AdaptiveBlendConfig) -> None:

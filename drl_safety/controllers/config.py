@@ -195,6 +195,13 @@ class AdaptiveBlendConfig(_ConfigBase):
     d_far_m: risk distance [m] at and above which alpha = alpha_max (40 m).
     ahead_half_angle_deg: sectors whose centre is within +- this of straight ahead [deg] (30)...
     ahead_weight: ...have their distance divided by this [-] (>= 1; 1 = plain minimum).
+    ttc_near_s: time to collision [s] at and below which alpha = alpha_min (1.5 s).
+    ttc_far_s: time to collision [s] at and above which the TTC adds no risk (5 s); the TTC is
+        the risk distance over its closing rate between consecutive observations.
+    step_s: time between consecutive observations [s] (the env's step length, 0.1 s).
+    apf_share: fraction of the freed weight that goes to the APF, the rest to the tracker
+        (1.0: all of it, so the tracker's speed-holding cannot cancel the APF's braking; the
+        split beta : gamma of the base weights is ``apf_share = beta / (beta + gamma)``).
     """
 
     alpha_min: float = 0.0
@@ -202,6 +209,10 @@ class AdaptiveBlendConfig(_ConfigBase):
     d_far_m: float = 40.0
     ahead_half_angle_deg: float = 30.0
     ahead_weight: float = 1.0
+    ttc_near_s: float = 1.5
+    ttc_far_s: float = 5.0
+    step_s: float = 0.1
+    apf_share: float = 1.0
 
     def __post_init__(self) -> None:
         """Coerce to float and validate."""
@@ -213,3 +224,7 @@ class AdaptiveBlendConfig(_ConfigBase):
             "ahead_half_angle_deg", 0.0 <= self.ahead_half_angle_deg <= 180.0, "must be in [0, 180]"
         )
         self._check("ahead_weight", self.ahead_weight >= 1.0, "must be >= 1")
+        self._check("ttc_near_s", self.ttc_near_s >= 0.0, "must be >= 0 s")
+        self._check("ttc_far_s", self.ttc_far_s > self.ttc_near_s, "must be > ttc_near_s")
+        self._check("step_s", self.step_s > 0.0, "must be > 0 s")
+        self._check("apf_share", 0.0 <= self.apf_share <= 1.0, "must be in [0, 1]")

@@ -1,0 +1,244 @@
+"""The trained DDPG actor as a controller: observation dict -> (steering, acceleration).
+
+Loads an exported policy folder (``actor.safetensors`` + ``policy.json``, written by
+:func:`drl_safety.agents.checkpoint.export_policy`) with numpy alone: controllers are leaves
+and do not import torch. ``safetensors`` files are parsed here directly (8-byte little-endian
+header length, JSON header, raw little-endian tensors).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from drl_safety.errors import CheckpointError
+
+DEFAULT_POLICY_DIR: Path = Path(__file__).resolve().parent.parent / "policies" / "default"
+"""Folder of the shipped policy (created by ``python -m drl_safety.train --export``)."""
+
+POLICY_FORMAT = "drl_safety.ddpg.policy"
+POLICY_VERSION = 1
+_DTYPES = {"F32": "<f4", "F64": "<f8", "F16": "<f2"}
+_ACTIVATIONS = ("relu", "tanh", "linear")
+
+
+def read_safetensors(path: Path) -> dict[str, np.ndarray]:
+    """Read a safetensors file into float32 numpy arrays.
+
+    Raises:
+        CheckpointError: unreadable, truncated, malformed header, unsupported dtype.
+    """
+    try:
+        raw = path.read_bytes()
+    except OSError as exc:
+        raise CheckpointError(f"{path}: cannot read policy weights: {exc}") from exc
+    if len(raw) < 8:
+        raise CheckpointError(f"{path}: not a safetensors file (only {len(raw)} bytes)")
+    n = int.from_bytes(raw[:8], "little")
+    if n <= 0 or 8 + n > len(raw):
+        raise CheckpointError(f"{path}: not a safetensors file (header length {n} invalid)")
+    try:
+        header = json.loads(raw[8 : 8 + n].decode("utf-8"))
+    except (UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise CheckpointError(f"{path}: not a safetensors file (bad header: {exc})") from exc
+    if not isinstance(header, dict):
+        raise CheckpointError(f"{path}: not a safetensors file (header is not an object)")
+    data = memoryview(raw)[8 + n :]
+    out: dict[str, np.ndarray] = {}
+    for name, info in header.items():
+        if name == "__metadata__":
+            continue
+        try:
+            dtype = _DTYPES[info["dtype"]]
+            shape = tuple(int(s) for s in info["shape"])
+            start, end = (int(o) for o in info["data_offsets"])
+        except (KeyError, TypeError, ValueError) as exc:
+            raise CheckpointError(f"{path}: tensor {name!r}: bad header entry {info!r}") from exc
+        count = math.prod(shape)
+        if end > len(data) or end - start != count * np.dtype(dtype).itemsize or start < 0:
+            raise CheckpointError(
+                f"{path}: tensor {name!r} data [{start}, {end}) does not fit the file "
+                f"({len(data)} data bytes) or its shape {shape} (file truncated?)"
+            )
+        arr = np.frombuffer(data[start:end], dtype=dtype).reshape(shape)
+        out[name] = arr.astype(np.float32)
+    return out
+
+
+def _policy_files(path: str | Path | None) -> tuple[Path, Path]:
+    if path is None:
+        folder = DEFAULT_POLICY_DIR
+        if not (folder / "policy.json").is_file():
+            raise CheckpointError(
+                f"{folder}: no shipped DDPG policy (policy.json missing); train one with "
+                "'python -m drl_safety.train --steps N --export drl_safety/policies/default' "
+                "or pass the folder of an exported policy"
+            )
+    else:
+        folder = Path(path)
+        if folder.is_file() and folder.suffix == ".json":
+            return folder, folder.parent
+    spec_file = folder / "policy.json"
+    if not spec_file.is_file():
+        raise CheckpointError(f"{folder}: not a policy folder (no policy.json)")
+    return spec_file, folder
+
+
+def _layout_divisors() -> dict[str, float] | None:
+    try:
+        from drl_safety.sensors import OBS_LAYOUT
+    except ImportError:
+        return None
+    return {k: float(v[3]) for k, v in OBS_LAYOUT.items()}
+
+
+class DDPGPolicy:
+    """Deterministic DDPG actor; ``act`` runs a small numpy MLP (no exploration noise)."""
+
+    name = "ddpg"
+
+    def __init__(
+        self,
+        weights: Sequence[tuple[np.ndarray, np.ndarray, str]],
+        *,
+        obs_keys: Sequence[str] | None,
+        obs_dim: int,
+        spec: Mapping[str, Any] | None = None,
+        source: str = "<memory>",
+    ) -> None:
+        """``weights``: (W (out, in), b (out,), activation) per layer, applied in order."""
+        self.obs_keys = tuple(obs_keys) if obs_keys is not None else None
+        self.obs_dim = int(obs_dim)
+        self.spec = dict(spec or {})
+        self.source = source
+        # Stored transposed (in, out) so that x @ W is a row-vector product.
+        self._layers = [
+            (np.ascontiguousarray(w.T, np.float32), np.asarray(b, np.float32), act)
+            for w, b, act in weights
+        ]
+        self._flatten: Any = None
+
+    @classmethod
+    def load(cls, path: str | Path | None = None) -> DDPGPolicy:
+        """Load an exported policy folder (or its ``policy.json``); None = the shipped policy.
+
+        Raises:
+            CheckpointError: the folder/files are missing, malformed, of another format or
+                version, or the weights do not match the declared layers.
+        """
+        spec_file, folder = _policy_files(path)
+        try:
+            spec = json.loads(spec_file.read_text(encoding="utf-8"))
+        except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+            raise CheckpointError(f"{spec_file}: unreadable policy description: {exc}") from exc
+        if not isinstance(spec, dict) or spec.get("format") != POLICY_FORMAT:
+            found = spec.get("format") if isinstance(spec, dict) else type(spec).__name__
+            raise CheckpointError(
+                f"{spec_file}: foreign file: expected format {POLICY_FORMAT!r}, found {found!r}"
+            )
+        if spec.get("format_version") != POLICY_VERSION:
+            raise CheckpointError(
+                f"{spec_file}: policy format version {spec.get('format_version')!r} is not "
+                f"supported (this code reads version {POLICY_VERSION})"
+            )
+        missing = [k for k in ("obs_keys", "obs_dim", "action_dim", "layers") if k not in spec]
+        if missing:
+            raise CheckpointError(f"{spec_file}: missing keys: {', '.join(missing)}")
+        weights_file = folder / spec.get("weights_file", "actor.safetensors")
+        if not weights_file.is_file():
+            raise CheckpointError(f"{weights_file}: policy weights file missing")
+        tensors = read_safetensors(weights_file)
+        layers: list[tuple[np.ndarray, np.ndarray, str]] = []
+        width = int(spec["obs_dim"])
+        for i, layer in enumerate(spec["layers"]):
+            try:
+                w, b = tensors[layer["weight"]], tensors[layer["bias"]]
+                activation = layer["activation"]
+            except (KeyError, TypeError) as exc:
+                raise CheckpointError(
+                    f"{weights_file}: layer {i} ({layer!r}) names a missing tensor/field: {exc}"
+                ) from exc
+            if activation not in _ACTIVATIONS:
+                raise CheckpointError(f"{spec_file}: layer {i}: unknown activation {activation!r}")
+            if w.ndim != 2 or w.shape[1] != width or b.shape != (w.shape[0],):
+                raise CheckpointError(
+                    f"{weights_file}: layer {i} shape mismatch: weight {w.shape}, bias {b.shape}, "
+                    f"expected input width {width}"
+                )
+            if not (np.isfinite(w).all() and np.isfinite(b).all()):
+                raise CheckpointError(f"{weights_file}: layer {i} holds non-finite weights")
+            layers.append((w, b, activation))
+            width = w.shape[0]
+        if width != int(spec["action_dim"]):
+            raise CheckpointError(
+                f"{weights_file}: output width {width} != action_dim {spec['action_dim']}"
+            )
+        obs_keys = spec["obs_keys"]
+        _check_normalisation(spec, spec_file)
+        return cls(
+            layers,
+            obs_keys=obs_keys,
+            obs_dim=int(spec["obs_dim"]),
+            spec=spec,
+            source=str(folder),
+        )
+
+    def reset(self, seed: int | None = None) -> None:
+        """Deterministic policy: nothing to reset."""
+
+    def flat_obs(self, obs: Mapping[str, np.ndarray] | np.ndarray) -> np.ndarray:
+        """The normalised flat input vector for ``obs``."""
+        if self.obs_keys is None:
+            x = np.asarray(obs, dtype=np.float32).reshape(-1)
+        else:
+            if not isinstance(obs, Mapping):
+                raise TypeError(f"{self.source}: expects an observation dict with {self.obs_keys}")
+            if self._flatten is None:
+                from drl_safety.sensors import flatten
+
+                self._flatten = flatten
+            x = self._flatten(obs, self.obs_keys)
+        if x.shape != (self.obs_dim,):
+            raise ValueError(
+                f"{self.source}: flat observation has shape {x.shape}, policy expects "
+                f"({self.obs_dim},) (sensor preset or keys changed?)"
+            )
+        return x
+
+    def act(self, obs: Mapping[str, np.ndarray] | np.ndarray) -> np.ndarray:
+        """Action (2,) float32 (steering, acceleration) in [-1, 1]."""
+        x = self.flat_obs(obs)
+        for w, b, activation in self._layers:
+            x = x @ w + b
+            if activation == "relu":
+                np.maximum(x, 0.0, out=x)
+            elif activation == "tanh":
+                np.tanh(x, out=x)
+        return np.clip(x, -1.0, 1.0).astype(np.float32, copy=False)
+
+
+def _check_normalisation(spec: Mapping[str, Any], spec_file: Path) -> None:
+    """Refuse a policy trained with other observation divisors than the current sensors'."""
+    norm = spec.get("obs_normalisation") or {}
+    recorded = norm.get("divisors") if isinstance(norm, Mapping) else None
+    keys = spec.get("obs_keys")
+    if not recorded or keys is None:
+        return
+    current = _layout_divisors()
+    if current is None:
+        return
+    changed = {
+        k: (recorded.get(k), current.get(k))
+        for k in keys
+        if recorded.get(k) is not None and current.get(k) != recorded.get(k)
+    }
+    if changed:
+        raise CheckpointError(
+            f"{spec_file}: observation normalisation differs from drl_safety.sensors "
+            f"(key: (trained, current)) {changed}; retrain or restore the old divisors"
+        )
