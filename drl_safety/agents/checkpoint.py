@@ -1,0 +1,221 @@
+"""Training checkpoints (``torch.save``, loaded with ``weights_only=True``) and policy export.
+
+A checkpoint is one file holding a dict of tensors and plain Python values only::
+
+    {"format": "drl_safety.ddpg.checkpoint", "format_version": 1,
+     "agent": DDPGAgent.state_dict(...),   # nets, targets, optimisers, noise, RNG, counters,
+                                           # config, optionally the replay buffer
+     "extra": {...}}                       # the caller's (trainer) state, plain types only
+
+Files are written atomically: a temporary file in the same folder, fsync, then ``os.replace``,
+so a crash never leaves a half-written checkpoint under the final name. Loading never unpickles
+code (``torch.load(weights_only=True)``); anything unreadable, foreign, of another format
+version or inconsistent raises :class:`~drl_safety.errors.CheckpointError` naming the file.
+
+An exported policy is a folder with ``actor.safetensors`` (the actor's affine layers,
+``layers.{i}.weight`` / ``layers.{i}.bias``) and ``policy.json`` (format, observation keys and
+normalisation, layer list with activations, config, training metadata). It is read by
+:class:`drl_safety.controllers.ddpg_policy.DDPGPolicy` with numpy alone.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import os
+import tempfile
+from collections.abc import Iterator, Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+import torch
+
+from drl_safety.agents.config import config_from_dict
+from drl_safety.agents.ddpg import DDPGAgent
+from drl_safety.errors import CheckpointError, ConfigError
+
+CHECKPOINT_FORMAT = "drl_safety.ddpg.checkpoint"
+CHECKPOINT_VERSION = 1
+POLICY_FORMAT = "drl_safety.ddpg.policy"
+POLICY_VERSION = 1
+ACTOR_FILE = "actor.safetensors"
+POLICY_FILE = "policy.json"
+
+_AGENT_KEYS = (
+    "obs_dim",
+    "action_dim",
+    "seed",
+    "config",
+    "actor",
+    "critic",
+    "actor_target",
+    "critic_target",
+    "actor_optim",
+    "critic_optim",
+    "noise",
+    "torch_generator",
+    "counters",
+    "buffer",
+)
+
+
+@contextlib.contextmanager
+def atomic_path(path: str | Path) -> Iterator[Path]:
+    """Yield a temporary path next to ``path``; on success it replaces ``path`` atomically."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp_name = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    os.close(fd)
+    tmp = Path(tmp_name)
+    try:
+        yield tmp
+        with open(tmp, "rb+") as fh:
+            os.fsync(fh.fileno())
+        os.replace(tmp, path)
+    finally:
+        tmp.unlink(missing_ok=True)
+
+
+def atomic_write_text(path: str | Path, text: str) -> None:
+    """Write a text file atomically (UTF-8)."""
+    with atomic_path(path) as tmp:
+        tmp.write_text(text, encoding="utf-8")
+
+
+def save_checkpoint(
+    path: str | Path,
+    agent: DDPGAgent,
+    *,
+    include_buffer: bool = False,
+    extra: Mapping[str, Any] | None = None,
+) -> Path:
+    """Write the agent's full training state (and the caller's ``extra`` dict) atomically."""
+    payload = {
+        "format": CHECKPOINT_FORMAT,
+        "format_version": CHECKPOINT_VERSION,
+        "agent": agent.state_dict(include_buffer=include_buffer),
+        "extra": dict(extra or {}),
+    }
+    path = Path(path)
+    with atomic_path(path) as tmp:
+        torch.save(payload, tmp)
+    return path
+
+
+def read_checkpoint(path: str | Path) -> dict[str, Any]:
+    """Load and check a checkpoint file's envelope; returns the payload dict.
+
+    Raises:
+        CheckpointError: the file is missing, unreadable/truncated, not a torch checkpoint made
+            of plain types, of another format or format version, or lacks required keys.
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise CheckpointError(f"{path}: checkpoint file does not exist")
+    try:
+        payload = torch.load(path, map_location="cpu", weights_only=True)
+    except Exception as exc:  # torch raises many types for corrupt/foreign files
+        first_line = str(exc).strip().splitlines()[0] if str(exc).strip() else ""
+        raise CheckpointError(
+            f"{path}: not a readable drl_safety checkpoint ({type(exc).__name__}: {first_line})"
+        ) from exc
+    if not isinstance(payload, dict) or payload.get("format") != CHECKPOINT_FORMAT:
+        found = payload.get("format") if isinstance(payload, dict) else type(payload).__name__
+        raise CheckpointError(
+            f"{path}: foreign file: expected format {CHECKPOINT_FORMAT!r}, found {found!r}"
+        )
+    version = payload.get("format_version")
+    if version != CHECKPOINT_VERSION:
+        raise CheckpointError(
+            f"{path}: checkpoint format version {version!r} is not supported "
+            f"(this code reads version {CHECKPOINT_VERSION})"
+        )
+    agent_state = payload.get("agent")
+    if not isinstance(agent_state, dict):
+        raise CheckpointError(f"{path}: missing keys: agent")
+    missing = [k for k in _AGENT_KEYS if k not in agent_state]
+    if missing:
+        raise CheckpointError(f"{path}: missing keys in agent state: {', '.join(missing)}")
+    if not isinstance(payload.get("extra", {}), dict):
+        raise CheckpointError(f"{path}: 'extra' is not a dict")
+    return payload
+
+
+def load_agent(path: str | Path) -> tuple[DDPGAgent, dict[str, Any]]:
+    """Rebuild a DDPGAgent from a checkpoint; returns (agent, extra).
+
+    Raises:
+        CheckpointError: see :func:`read_checkpoint`; also an invalid stored config or tensors
+            whose shapes do not match the stored network sizes.
+    """
+    path = Path(path)
+    payload = read_checkpoint(path)
+    state = payload["agent"]
+    try:
+        config = config_from_dict(state["config"], source=f"{path} [config]")
+    except ConfigError as exc:
+        raise CheckpointError(f"{path}: invalid stored config: {exc}") from exc
+    try:
+        agent = DDPGAgent(
+            int(state["obs_dim"]), int(state["action_dim"]), config, int(state["seed"])
+        )
+        agent.load_state_dict(state)
+    except (KeyError, ValueError, RuntimeError, TypeError, IndexError) as exc:
+        reason = str(exc).strip().replace("\n\t", " ").replace("\n", " ")
+        raise CheckpointError(f"{path}: inconsistent agent state: {reason}") from exc
+    return agent, dict(payload.get("extra", {}))
+
+
+def export_policy(
+    agent: DDPGAgent,
+    folder: str | Path,
+    *,
+    obs_keys: Sequence[str] | None,
+    obs_normalisation: Mapping[str, Any] | None = None,
+    action_names: Sequence[str] | None = None,
+    metadata: Mapping[str, Any] | None = None,
+) -> Path:
+    """Write ``actor.safetensors`` + ``policy.json`` into ``folder`` (each file atomically).
+
+    ``obs_keys`` are the observation keys flattened (in order) by
+    ``drl_safety.sensors.flatten``; None for a policy over a plain Box observation.
+    ``obs_normalisation`` describes how the flat vector is normalised; ``metadata`` holds
+    training facts (steps, wall time, seed, command, ...), plain JSON types only.
+    """
+    from safetensors.torch import save_file
+
+    folder = Path(folder)
+    folder.mkdir(parents=True, exist_ok=True)
+    tensors: dict[str, torch.Tensor] = {}
+    layers = []
+    linear = agent.actor.linear_layers()
+    for i, layer in enumerate(linear):
+        w, b = f"layers.{i}.weight", f"layers.{i}.bias"
+        tensors[w] = layer.weight.detach().to(torch.float32).contiguous().clone()
+        tensors[b] = layer.bias.detach().to(torch.float32).contiguous().clone()
+        activation = "tanh" if i == len(linear) - 1 else "relu"
+        layers.append({"weight": w, "bias": b, "activation": activation})
+    with atomic_path(folder / ACTOR_FILE) as tmp:
+        save_file(tensors, str(tmp), metadata={"format": POLICY_FORMAT})
+    spec = {
+        "format": POLICY_FORMAT,
+        "format_version": POLICY_VERSION,
+        "obs_keys": list(obs_keys) if obs_keys is not None else None,
+        "obs_dim": agent.obs_dim,
+        "action_dim": agent.action_dim,
+        "action_names": list(action_names) if action_names is not None else None,
+        "obs_normalisation": dict(obs_normalisation or {}),
+        "actor_hidden": list(agent.config.actor_hidden),
+        "critic_hidden": list(agent.config.critic_hidden),
+        "layers": layers,
+        "weights_file": ACTOR_FILE,
+        "config": agent.config.to_dict(),
+        "training": {
+            "env_steps": agent.env_steps,
+            "updates": agent.updates,
+            "seed": agent.seed,
+            **dict(metadata or {}),
+        },
+    }
+    atomic_write_text(folder / POLICY_FILE, json.dumps(spec, indent=2, allow_nan=False) + "\n")
+    return folder
