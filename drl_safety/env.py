@@ -7,6 +7,7 @@ reports. The env writes no files.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import os
 from collections.abc import Sequence
@@ -162,14 +163,18 @@ class SumoDrivingEnv(gym.Env[dict[str, NDArray[np.float32]], NDArray[np.float32]
     # ----------------------------------------------------------------------------- reset
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None,
               ) -> tuple[dict[str, NDArray[np.float32]], dict[str, Any]]:
+        """Start SUMO and place the ego. ``options={"random_start": False}`` (or True) overrides
+        the constructor's ``random_start`` for this episode (e.g. a fixed-start evaluation)."""
         super().reset(seed=seed)
         rng = self.np_random
+        st = self.start
+        if options and "random_start" in options:
+            st = dataclasses.replace(st, random=bool(options["random_start"]))
         self.sim.close()
         extra = list(self.sumo_args) + (self.traffic.sumo_args() if self.traffic else [])
         self.sim.start(self.net_file, [self.route_file] if self.route_file else [],
                        seed=int(rng.integers(0, 2**31 - 1)), step_length=self.step_length,
                        extra_args=extra)
-        st = self.start
         coord, lane = st.pos_m, st.lane
         if st.random:
             span = self.route.length if self.route.closed else 0.5 * self.route.length

@@ -35,6 +35,7 @@ import csv
 import json
 import math
 import shlex
+import shutil
 import signal
 import sys
 import time
@@ -65,6 +66,7 @@ SUMO_ENV_ID = "drl_safety/SumoDriving-v0"
 CHECKPOINT_FILE = "checkpoint.pt"
 EPISODES_FILE = "episodes.csv"
 EVAL_FILE = "eval.csv"
+BEST_POLICY_DIR = "best_policy"
 CSV_COLUMNS = (
     "step",
     "episode",
@@ -292,6 +294,8 @@ class TrainerState:
     wall_s: float = 0.0
     episode_rng: str = ""  # json of the numpy generator state drawing env reset seeds
     next_eval_step: int = 0
+    best_eval_distance: float = -1.0  # [m] best mean distance of the fixed-start evaluation
+    best_eval_step: int = -1
     save_buffer: bool = False
     between_episodes: bool = True
     command: str = ""
@@ -350,8 +354,13 @@ def _finite_or_nan(x: Any) -> float:
 
 
 def run_episode_eval(agent: DDPGAgent, tenv: TrainingEnv, seed: int) -> tuple[float, int, float]:
-    """One deterministic (noise-free) episode; nothing is stored. Returns (return, length, m)."""
-    obs, _ = tenv.env.reset(seed=seed)
+    """One deterministic (noise-free) episode; nothing is stored. Returns (return, length, m).
+
+    The SUMO env starts it from the fixed start of the route (no random start), so evaluations
+    at different steps are comparable: a longer distance in the time limit is a better policy.
+    """
+    options = {"random_start": False} if tenv.obs_keys is not None else None
+    obs, _ = tenv.env.reset(seed=seed, options=options)
     x = tenv.flatten(obs)
     total, length = 0.0, 0
     while True:
@@ -457,6 +466,19 @@ def train(args: argparse.Namespace) -> int:
     def wall_s() -> float:
         return wall_before + time.perf_counter() - session_start
 
+    def run_meta() -> dict[str, Any]:
+        return {
+            "env_steps": agent.env_steps,
+            "episodes": state.episode,
+            "wall_s": round(wall_s(), 3),
+            "seed": state.seed,
+            "command": command,
+            "env_id": state.env_id,
+            "net": state.net,
+            "env_options": state.env_options,
+            "exported": datetime.now().isoformat(timespec="seconds"),
+        }
+
     from tqdm import tqdm
 
     log = CsvLog(out / EPISODES_FILE, CSV_COLUMNS)
@@ -519,10 +541,12 @@ def train(args: argparse.Namespace) -> int:
                         ret=f"{ep_return:.1f}", avg_q=f"{row['avg_q']:.2f}", refresh=False
                     )
                     if eval_log is not None and agent.env_steps >= state.next_eval_step:
+                        dists = []
                         for _ in range(args.eval_episodes):
                             ret, length, dist = run_episode_eval(
                                 agent, tenv, _episode_seed(episode_rng)
                             )
+                            dists.append(dist)
                             eval_log.write(
                                 {
                                     "step": agent.env_steps,
@@ -535,6 +559,19 @@ def train(args: argparse.Namespace) -> int:
                             )
                         while state.next_eval_step <= agent.env_steps:
                             state.next_eval_step += args.eval_every
+                        mean_dist = float(np.mean(dists))
+                        if mean_dist > state.best_eval_distance:
+                            state.best_eval_distance = mean_dist
+                            state.best_eval_step = agent.env_steps
+                            export_policy(
+                                agent,
+                                out / BEST_POLICY_DIR,
+                                obs_keys=tenv.obs_keys,
+                                obs_normalisation=tenv.obs_normalisation,
+                                action_names=tenv.action_names,
+                                metadata={**run_meta(), "selected": "best fixed-start evaluation",
+                                          "eval_distance_m": mean_dist},
+                            )
                 if args.checkpoint_every and agent.env_steps % args.checkpoint_every == 0:
                     checkpoint(between_episodes=need_reset)
                 if interrupt.requested:
@@ -544,30 +581,27 @@ def train(args: argparse.Namespace) -> int:
                     )
                     return 130
             checkpoint(between_episodes=need_reset)
-        meta = {
-            "env_steps": agent.env_steps,
-            "episodes": state.episode,
-            "wall_s": round(wall_s(), 3),
-            "seed": state.seed,
-            "command": command,
-            "env_id": state.env_id,
-            "net": state.net,
-            "env_options": state.env_options,
-            "exported": datetime.now().isoformat(timespec="seconds"),
-        }
-        targets = [out / "policy"] + ([Path(args.export)] if args.export else [])
-        for target in targets:
-            export_policy(
-                agent,
-                target,
-                obs_keys=tenv.obs_keys,
-                obs_normalisation=tenv.obs_normalisation,
-                action_names=tenv.action_names,
-                metadata=meta,
-            )
+        meta = {**run_meta(), "selected": "final"}
+        export_policy(
+            agent,
+            out / "policy",
+            obs_keys=tenv.obs_keys,
+            obs_normalisation=tenv.obs_normalisation,
+            action_names=tenv.action_names,
+            metadata=meta,
+        )
+        chosen = out / "policy"
+        if state.best_eval_step >= 0:
+            chosen = out / BEST_POLICY_DIR
+        if args.export:
+            shutil.copytree(chosen, args.export, dirs_exist_ok=True)
         bar.write(
-            f"done: {agent.env_steps} steps, {state.episode} episodes; policy in "
-            f"{', '.join(str(t) for t in targets)}"
+            f"done: {agent.env_steps} steps, {state.episode} episodes, {wall_s():.0f} s; final "
+            f"policy in {out / 'policy'}"
+            + (f"; best evaluation ({state.best_eval_distance:.0f} m at step "
+               f"{state.best_eval_step}) in {out / BEST_POLICY_DIR}" if state.best_eval_step >= 0
+               else "")
+            + (f"; exported {chosen.name} to {args.export}" if args.export else "")
         )
     except TrainingDivergedError as exc:
         bar.write(f"training diverged: {exc}\nlast good checkpoint kept: {ckpt_path}")
@@ -625,7 +659,8 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument(
         "--export",
         default=None,
-        help="also export the final policy folder here (e.g. drl_safety/policies/default)",
+        help="also copy the policy here (e.g. drl_safety/policies/default): the best "
+        "fixed-start evaluation when --eval-every is set, else the final one",
     )
     parser.add_argument(
         "--eval-every",

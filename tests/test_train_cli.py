@@ -232,16 +232,29 @@ def test_sumo_env_smoke(tmp_path: Path) -> None:
                 "--net",
                 "straight_1lane",
                 "--steps",
-                "250",
+                "450",
                 "--out",
                 str(out),
                 "--config",
                 str(cfg),
+                "--eval-every",
+                "100",
+                "--export",
+                str(tmp_path / "exported"),
                 "--no-progress",
             ]
         )
         == 0
     )
+    # fixed-start evaluations: the best one is kept and is what --export copies
+    evals = read_csv(out / "eval.csv")
+    assert len(evals) >= 2
+    best = max(float(r["distance_m"]) for r in evals)
+    meta = DDPGPolicy.load(out / "best_policy").spec["training"]
+    assert meta["eval_distance_m"] == pytest.approx(best)
+    assert (tmp_path / "exported" / "actor.safetensors").read_bytes() == (
+        out / "best_policy" / "actor.safetensors"
+    ).read_bytes()
     policy = DDPGPolicy.load(out / "policy")
     assert policy.obs_keys == (
         "focus",
