@@ -43,10 +43,14 @@ def make(case: str, ego_driver: str = "python") -> SumoDrivingEnv:
         return SumoDrivingEnv("train_circuit", **kw)
     n = int(case)
     probe = SumoDrivingEnv("highway", **kw)
-    lane_km = sum(len(probe.road.edge_lanes[e]) * probe.road.net.getEdge(e).getLength()
-                  for e in probe.route.edges) / 1000.0
-    return SumoDrivingEnv("highway", traffic=TrafficSpec(density_veh_per_km_lane=n / lane_km),
-                          **kw)
+    lane_km = (
+        sum(
+            len(probe.road.edge_lanes[e]) * probe.road.net.getEdge(e).getLength()
+            for e in probe.route.edges
+        )
+        / 1000.0
+    )
+    return SumoDrivingEnv("highway", traffic=TrafficSpec(density_veh_per_km_lane=n / lane_km), **kw)
 
 
 def policy(obs: dict[str, np.ndarray]) -> np.ndarray:
@@ -94,9 +98,13 @@ def time_case(case: str, steps: int, rounds: int, warmup: int = 300) -> dict[str
         counts.append(n)
         sim_t.append(_sumo_round(case, steps, warmup))
     ratios = [e / s for e, s in zip(env_t, sim_t, strict=True)]
-    return {"env_us": statistics.median(env_t) * 1e6, "sim_us": statistics.median(sim_t) * 1e6,
-            "steps_per_s": 1.0 / statistics.median(env_t), "ratio": statistics.median(ratios),
-            "opponents": statistics.median(counts)}
+    return {
+        "env_us": statistics.median(env_t) * 1e6,
+        "sim_us": statistics.median(sim_t) * 1e6,
+        "steps_per_s": 1.0 / statistics.median(env_t),
+        "ratio": statistics.median(ratios),
+        "opponents": statistics.median(counts),
+    }
 
 
 def profile(case: str, steps: int) -> None:
@@ -128,13 +136,17 @@ def main() -> None:
     ap.add_argument("--steps", type=int, default=500)
     ap.add_argument("--rounds", type=int, default=5)
     args = ap.parse_args()
-    print(f"{'case':>18s} {'opponents':>9s} {'env us':>8s} {'sumo us':>8s} {'steps/s':>8s} "
-          f"{'env/sumo':>8s}")
+    print(
+        f"{'case':>18s} {'opponents':>9s} {'env us':>8s} {'sumo us':>8s} {'steps/s':>8s} "
+        f"{'env/sumo':>8s}"
+    )
     for case in ("empty", "50", "200"):
         r = time_case(case, args.steps, args.rounds)
         label = "train_circuit" if case == "empty" else f"highway {case}"
-        print(f"{label:>18s} {r['opponents']:9.0f} {r['env_us']:8.0f} {r['sim_us']:8.0f} "
-              f"{r['steps_per_s']:8.0f} {r['ratio']:8.2f}")
+        print(
+            f"{label:>18s} {r['opponents']:9.0f} {r['env_us']:8.0f} {r['sim_us']:8.0f} "
+            f"{r['steps_per_s']:8.0f} {r['ratio']:8.2f}"
+        )
     profile("50", args.steps)
 
 

@@ -15,8 +15,15 @@ from pathlib import Path
 from drl_safety import analyze, batch
 
 SCENARIO_DIR = Path(__file__).resolve().parent.parent / "scenarios"
-DEFAULT_SCENARIOS = ("fig6a_curve", "fig6b_opponent_ahead", "fig6c_opponent_rear_left",
-                     "fig6d_curve_two_opponents", "slow_leader", "cut_in", "highway_light")
+DEFAULT_SCENARIOS = (
+    "fig6a_curve",
+    "fig6b_opponent_ahead",
+    "fig6c_opponent_rear_left",
+    "fig6d_curve_two_opponents",
+    "slow_leader",
+    "cut_in",
+    "highway_light",
+)
 DEFAULT_CONTROLLERS = "ddpg,blend,adaptive,apf+tracking,sumo"
 
 
@@ -30,8 +37,19 @@ def main(argv: Sequence[str] | None = None) -> int:
     out.mkdir(parents=True, exist_ok=True)
     csv = out / "results.csv"
     scenarios = [str(SCENARIO_DIR / f"{name}.toml") for name in DEFAULT_SCENARIOS]
-    rc = batch.main([*scenarios, "--controllers", DEFAULT_CONTROLLERS, "--seeds",
-                     str(args.seeds), "--workers", str(args.workers), "--out", str(csv)])
+    rc = batch.main(
+        [
+            *scenarios,
+            "--controllers",
+            DEFAULT_CONTROLLERS,
+            "--seeds",
+            str(args.seeds),
+            "--workers",
+            str(args.workers),
+            "--out",
+            str(csv),
+        ]
+    )
     if rc != 0:
         return rc
     return analyze.main([str(csv), "--out", str(out)])

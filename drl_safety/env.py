@@ -66,7 +66,7 @@ class SumoDrivingEnv(gym.Env[dict[str, NDArray[np.float32]], NDArray[np.float32]
     brake. Actions outside [-1, 1] are clipped; a non-finite action raises ``ValueError``.
     """
 
-    metadata = {"render_modes": ["rgb_array"], "render_fps": 10}
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 10}  # noqa: RUF012 (gymnasium)
 
     def __init__(
         self,
@@ -106,16 +106,21 @@ class SumoDrivingEnv(gym.Env[dict[str, NDArray[np.float32]], NDArray[np.float32]
             raise ConfigError(src, "step_length", step_length, "must be in [0.005, 1] s")
         if not (isinstance(max_steps, int) and max_steps > 0):
             raise ConfigError(src, "max_steps", max_steps, "must be a positive int")
-        for key, val in (("ego_speed", ego_speed), ("ego_start_pos_m", ego_start_pos_m),
-                         ("ego_lateral_offset_m", ego_lateral_offset_m)):
+        for key, val in (
+            ("ego_speed", ego_speed),
+            ("ego_start_pos_m", ego_start_pos_m),
+            ("ego_lateral_offset_m", ego_lateral_offset_m),
+        ):
             if not math.isfinite(val):
                 raise ConfigError(src, key, val, "must be finite")
         if ego_speed < 0:
             raise ConfigError(src, "ego_speed", ego_speed, "must be >= 0")
-        if ego_speed_max is not None and not (math.isfinite(ego_speed_max)
-                                              and ego_speed_max >= ego_speed):
-            raise ConfigError(src, "ego_speed_max", ego_speed_max,
-                              "must be finite and >= ego_speed")
+        if ego_speed_max is not None and not (
+            math.isfinite(ego_speed_max) and ego_speed_max >= ego_speed
+        ):
+            raise ConfigError(
+                src, "ego_speed_max", ego_speed_max, "must be finite and >= ego_speed"
+            )
         if stall_timeout_s is not None and not stall_timeout_s > 0:
             raise ConfigError(src, "stall_timeout_s", stall_timeout_s, "must be > 0 or None")
         self.sensor_cfg = SensorConfig(
@@ -131,10 +136,15 @@ class SumoDrivingEnv(gym.Env[dict[str, NDArray[np.float32]], NDArray[np.float32]
         )
         lanes0 = self.road.edge_lanes[self.route.edges[0]]
         if not (isinstance(ego_lane, int) and 0 <= ego_lane < len(lanes0)):
-            raise ConfigError(src, "ego_lane", ego_lane,
-                              f"edge {self.route.edges[0]!r} has lanes 0..{len(lanes0) - 1}")
-        self.start = EgoStart(ego_start_pos_m, ego_lane, ego_speed, ego_lateral_offset_m,
-                              random_start, ego_speed_max)
+            raise ConfigError(
+                src,
+                "ego_lane",
+                ego_lane,
+                f"edge {self.route.edges[0]!r} has lanes 0..{len(lanes0) - 1}",
+            )
+        self.start = EgoStart(
+            ego_start_pos_m, ego_lane, ego_speed, ego_lateral_offset_m, random_start, ego_speed_max
+        )
         self.traffic = traffic
         self.events = tuple(events)
         self.step_length = float(step_length)
@@ -147,7 +157,9 @@ class SumoDrivingEnv(gym.Env[dict[str, NDArray[np.float32]], NDArray[np.float32]
         self.params = vehicle or VehicleParams()
         self.model = VehicleModel(self.params)
 
-        self.observation_space = observation_space(len(self.sensor_cfg.track_angles))
+        self.observation_space = observation_space(  # type: ignore[assignment]
+            len(self.sensor_cfg.track_angles)
+        )
         self.action_space = spaces.Box(-1.0, 1.0, (2,), dtype=np.float32)
 
         self._track_angles = self.sensor_cfg.track_angles
@@ -161,20 +173,44 @@ class SumoDrivingEnv(gym.Env[dict[str, NDArray[np.float32]], NDArray[np.float32]
         self._last_info: dict[str, Any] = {}
 
     # ----------------------------------------------------------------------------- reset
-    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None,
-              ) -> tuple[dict[str, NDArray[np.float32]], dict[str, Any]]:
-        """Start SUMO and place the ego. ``options={"random_start": False}`` (or True) overrides
-        the constructor's ``random_start`` for this episode (e.g. a fixed-start evaluation)."""
+    def reset(
+        self,
+        *,
+        seed: int | None = None,
+        options: dict[str, Any] | None = None,
+    ) -> tuple[dict[str, NDArray[np.float32]], dict[str, Any]]:
+        """Start SUMO and place the ego.
+
+        ``options`` may override the constructor's start for this episode (e.g. fixed-start
+        evaluations): ``{"random_start": bool, "ego_lane": int}``; the lane is taken modulo the
+        start edge's lane count.
+        """
         super().reset(seed=seed)
         rng = self.np_random
         st = self.start
-        if options and "random_start" in options:
-            st = dataclasses.replace(st, random=bool(options["random_start"]))
+        if options:
+            unknown = set(options) - {"random_start", "ego_lane"}
+            if unknown:
+                raise ConfigError(
+                    "SumoDrivingEnv.reset",
+                    "options",
+                    sorted(unknown),
+                    "known options: random_start, ego_lane",
+                )
+            if "random_start" in options:
+                st = dataclasses.replace(st, random=bool(options["random_start"]))
+            if "ego_lane" in options:
+                n = len(self.road.edge_lanes[self.route.edges[0]])
+                st = dataclasses.replace(st, lane=int(options["ego_lane"]) % n)
         self.sim.close()
         extra = list(self.sumo_args) + (self.traffic.sumo_args() if self.traffic else [])
-        self.sim.start(self.net_file, [self.route_file] if self.route_file else [],
-                       seed=int(rng.integers(0, 2**31 - 1)), step_length=self.step_length,
-                       extra_args=extra)
+        self.sim.start(
+            self.net_file,
+            [self.route_file] if self.route_file else [],
+            seed=int(rng.integers(0, 2**31 - 1)),
+            step_length=self.step_length,
+            extra_args=extra,
+        )
         coord, lane = st.pos_m, st.lane
         if st.random:
             span = self.route.length if self.route.closed else 0.5 * self.route.length
@@ -193,9 +229,17 @@ class SumoDrivingEnv(gym.Env[dict[str, NDArray[np.float32]], NDArray[np.float32]
             speed = float(rng.uniform(st.speed_mps, st.speed_max_mps))
         self.state = self.model.reset(x, y, h, speed)
         edges = self._ego_sumo_route(coord)
-        self.sim.add_ego(edges, lane=lane, x=x, y=y, heading=h, speed=speed,
-                         length=self.params.length, width=self.params.width,
-                         sumo_driven=self.ego_driver == "sumo")
+        self.sim.add_ego(
+            edges,
+            lane=lane,
+            x=x,
+            y=y,
+            heading=h,
+            speed=speed,
+            length=self.params.length,
+            width=self.params.width,
+            sumo_driven=self.ego_driver == "sumo",
+        )
         if self.traffic is not None:
             self._traffic_gen = TrafficGenerator(self.traffic, self.road, self.route)
             self._traffic_gen.populate(self.sim, rng, coord)
@@ -226,14 +270,17 @@ class SumoDrivingEnv(gym.Env[dict[str, NDArray[np.float32]], NDArray[np.float32]
         return edges[k:]
 
     # ----------------------------------------------------------------------------- step
-    def step(self, action: NDArray[np.floating] | Sequence[float],
-             ) -> tuple[dict[str, NDArray[np.float32]], float, bool, bool, dict[str, Any]]:
+    def step(
+        self,
+        action: NDArray[np.floating] | Sequence[float],
+    ) -> tuple[dict[str, NDArray[np.float32]], float, bool, bool, dict[str, Any]]:
         if self.state is None or not self.sim.running:
             raise RuntimeError("call reset() before step()")
         a = np.asarray(action, dtype=np.float64)
         if a.shape != (2,):
-            raise ValueError(f"action must have shape (2,) = (steering, acceleration), got "
-                             f"{a.shape}: {action!r}")
+            raise ValueError(
+                f"action must have shape (2,) = (steering, acceleration), got {a.shape}: {action!r}"
+            )
         if not np.all(np.isfinite(a)):
             raise ValueError(f"action is not finite: {action!r}; no step was taken")
         steer = min(max(float(a[0]), -1.0), 1.0)
@@ -264,8 +311,10 @@ class SumoDrivingEnv(gym.Env[dict[str, NDArray[np.float32]], NDArray[np.float32]
         self._steps += 1
 
     # ----------------------------------------------------------------------------- observe
-    def _observe_and_judge(self, first: bool,
-                           ) -> tuple[dict[str, NDArray[np.float32]], dict[str, Any]]:
+    def _observe_and_judge(
+        self,
+        first: bool,
+    ) -> tuple[dict[str, NDArray[np.float32]], dict[str, Any]]:
         st = self.state
         assert st is not None
         nb, ego_pose = self.sim.neighbours()
@@ -309,7 +358,8 @@ class SumoDrivingEnv(gym.Env[dict[str, NDArray[np.float32]], NDArray[np.float32]
             delta = coord - self._coord
             if self.route.closed:
                 delta = (delta + 0.5 * self.route.length) % self.route.length - (
-                    0.5 * self.route.length)
+                    0.5 * self.route.length
+                )
             if abs(delta) < 10.0 * max(st.vx, 5.0) * self.step_length:
                 self._distance += delta
         if coord is not None:
@@ -330,8 +380,11 @@ class SumoDrivingEnv(gym.Env[dict[str, NDArray[np.float32]], NDArray[np.float32]
                 self._stall_steps = self._stall_steps + 1 if v_axis < 0.5 else 0
                 if self._stall_steps * self.step_length >= self.stall_timeout_s - 1e-9:
                     termination = "stalled"
-        end_of_road = (not self.route.closed and self._coord is not None
-                       and self._coord >= self.route.length - self.params.length)
+        end_of_road = (
+            not self.route.closed
+            and self._coord is not None
+            and self._coord >= self.route.length - self.params.length
+        )
         info: dict[str, Any] = {
             "termination": termination,
             "truncated_reason": None,
@@ -372,8 +425,12 @@ class SumoDrivingEnv(gym.Env[dict[str, NDArray[np.float32]], NDArray[np.float32]
         fresh = self.model.reset(x, y, h, speed)  # drivetrain consistent with the speed
         st.wheel_speeds, st.rpm, st.gear = fresh.wheel_speeds, fresh.rpm, fresh.gear
 
-    def _interactions(self, st: VehicleState, nb: Neighbours, dist: FloatArray,
-                      ) -> tuple[float, float, bool]:
+    def _interactions(
+        self,
+        st: VehicleState,
+        nb: Neighbours,
+        dist: FloatArray,
+    ) -> tuple[float, float, bool]:
         """Min footprint gap [m], min time-to-collision [s], and whether the ego collided.
 
         Gaps use the ego-frame separation of the two footprints, exact for parallel vehicles;
@@ -396,10 +453,16 @@ class SumoDrivingEnv(gym.Env[dict[str, NDArray[np.float32]], NDArray[np.float32]
         collided = False
         near = np.flatnonzero(gaps < CONTACT_CHECK_M)
         if near.size:
-            ego_r = rect_corners(np.array(st.x), np.array(st.y), np.array(st.psi),
-                                 np.array(p.length), np.array(p.width))
-            opp_r = rect_corners(nb.xy[near, 0], nb.xy[near, 1], nb.heading[near],
-                                 nb.length[near], nb.width[near])
+            ego_r = rect_corners(
+                np.array(st.x),
+                np.array(st.y),
+                np.array(st.psi),
+                np.array(p.length),
+                np.array(p.width),
+            )
+            opp_r = rect_corners(
+                nb.xy[near, 0], nb.xy[near, 1], nb.heading[near], nb.length[near], nb.width[near]
+            )
             gaps[near] = rect_distances(ego_r, opp_r)
             collided = bool(rects_overlap(ego_r, opp_r).any())
         if not collided:
@@ -411,8 +474,9 @@ class SumoDrivingEnv(gym.Env[dict[str, NDArray[np.float32]], NDArray[np.float32]
         ttc = float(np.min(np.maximum(lon_gap[ok], 0.0) / closing[ok])) if ok.any() else math.inf
         return float(np.min(gaps)), ttc, collided
 
-    def _reward_terms(self, vx: float, v_axis: float, angle: float, track_pos: float,
-                      first: bool) -> dict[str, float]:
+    def _reward_terms(
+        self, vx: float, v_axis: float, angle: float, track_pos: float, first: bool
+    ) -> dict[str, float]:
         """Named reward terms (their sum is the reward), in the paper's scale (km/h / 150)."""
         if self.reward_name == "paper":
             return {"speed_along_axis": v_axis * REWARD_SCALE}
@@ -425,11 +489,12 @@ class SumoDrivingEnv(gym.Env[dict[str, NDArray[np.float32]], NDArray[np.float32]
         # progress: route distance gained this step, as a speed
         prev = getattr(self, "_prev_distance", 0.0)
         self._prev_distance = self._distance
-        return {"progress": 0.0 if first else (self._distance - prev) / self.step_length
-                * REWARD_SCALE}
+        return {
+            "progress": 0.0 if first else (self._distance - prev) / self.step_length * REWARD_SCALE
+        }
 
     # ----------------------------------------------------------------------------- misc
-    def render(self) -> NDArray[np.uint8] | None:  # type: ignore[override]
+    def render(self) -> NDArray[np.uint8] | None:
         if self.render_mode != "rgb_array":
             return None
         from drl_safety.render import render_frame

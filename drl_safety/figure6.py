@@ -56,8 +56,14 @@ def _snapshot_step(trace: pd.DataFrame, at_s: float | None) -> int:
     return int(np.argmin(np.abs(trace["t_s"].to_numpy() - at_s)))
 
 
-def run_situation(scenario: Scenario, controller: Controller, seed: int, key: str, title: str,
-                  at_s: float | None = None) -> Situation:
+def run_situation(
+    scenario: Scenario,
+    controller: Controller,
+    seed: int,
+    key: str,
+    title: str,
+    at_s: float | None = None,
+) -> Situation:
     """Run one situation with ``controller`` (a Blend), recording commands and frames."""
     env = make_env_for(scenario, controller)
     env.render_mode = "rgb_array"
@@ -70,9 +76,13 @@ def run_situation(scenario: Scenario, controller: Controller, seed: int, key: st
             action = controller.act(obs)
             cmds = controller_commands(controller) or {}
             obs, _, term, trunc, info = env.step(action)
-            row = {"t_s": info["sim_time_s"], "lane_offset_m": info["lane_offset_m"],
-                   "min_gap_m": info["min_gap_m"], "speed_mps": info["speed_mps"],
-                   "nearest_opponent_m": float(np.min(obs["opponents"]))}
+            row = {
+                "t_s": info["sim_time_s"],
+                "lane_offset_m": info["lane_offset_m"],
+                "min_gap_m": info["min_gap_m"],
+                "speed_mps": info["speed_mps"],
+                "nearest_opponent_m": float(np.min(obs["opponents"])),
+            }
             for comp in COMPONENTS:
                 v = np.asarray(cmds.get(comp, (np.nan, np.nan)), dtype=float)
                 row[f"{comp}_steer"], row[f"{comp}_accel"] = float(v[0]), float(v[1])
@@ -89,8 +99,13 @@ def run_situation(scenario: Scenario, controller: Controller, seed: int, key: st
     return Situation(key, title, trace, k, frames[k])
 
 
-def run_figure6(learning: Controller | None = None, *, policy_path: str | None = None,
-                seed: int = 0, scenario_dir: Path = SCENARIO_DIR) -> list[Situation]:
+def run_figure6(
+    learning: Controller | None = None,
+    *,
+    policy_path: str | None = None,
+    seed: int = 0,
+    scenario_dir: Path = SCENARIO_DIR,
+) -> list[Situation]:
     """Run the four situations with the paper's blend; ``learning`` defaults to DDPG."""
     out = []
     for key, fname, title, at_s in SITUATIONS:
@@ -98,8 +113,12 @@ def run_figure6(learning: Controller | None = None, *, policy_path: str | None =
         if learning is None:
             ctrl = make_controller_for(sc, "blend", policy_path=policy_path)
         else:
-            ctrl = Blend(learning, weights=sc.controller.blend, apf=sc.controller.apf,
-                         tracking=sc.controller.tracking)
+            ctrl = Blend(
+                learning,
+                weights=sc.controller.blend,
+                apf=sc.controller.apf,
+                tracking=sc.controller.tracking,
+            )
         out.append(run_situation(sc, ctrl, seed, key, title, at_s))
     return out
 
@@ -109,8 +128,13 @@ def snapshot_table(situations: Sequence[Situation]) -> pd.DataFrame:
     rows = []
     for s in situations:
         r = s.trace.iloc[s.snapshot_step]
-        row = {"situation": s.key, "title": s.title, "t_s": r["t_s"],
-               "lane_offset_m": r["lane_offset_m"], "nearest_opponent_m": r["nearest_opponent_m"]}
+        row = {
+            "situation": s.key,
+            "title": s.title,
+            "t_s": r["t_s"],
+            "lane_offset_m": r["lane_offset_m"],
+            "nearest_opponent_m": r["nearest_opponent_m"],
+        }
         for comp in COMPONENTS:
             row[f"{comp}_steer"] = r[f"{comp}_steer"]
             row[f"{comp}_accel"] = r[f"{comp}_accel"]
@@ -127,28 +151,37 @@ def plot(situations: Sequence[Situation], out: Path) -> tuple[Path, Path]:
 
     n = len(situations)
     fig, axes = plt.subplots(2, n, figsize=(4.2 * n, 6.2), sharex="col", squeeze=False)
-    colors = {"learning": "tab:blue", "tracking": "tab:green", "apf": "tab:red",
-              "blend": "black"}
+    colors = {"learning": "tab:blue", "tracking": "tab:green", "apf": "tab:red", "blend": "black"}
     for j, s in enumerate(situations):
         t = s.trace["t_s"].to_numpy()
         for i, what in enumerate(("steer", "accel")):
             ax = axes[i, j]
             for comp in COMPONENTS:
-                ax.plot(t, s.trace[f"{comp}_{what}"], label=LABELS[comp], color=colors[comp],
-                        lw=1.8 if comp == "blend" else 1.2, ls="--" if comp == "blend" else "-")
+                ax.plot(
+                    t,
+                    s.trace[f"{comp}_{what}"],
+                    label=LABELS[comp],
+                    color=colors[comp],
+                    lw=1.8 if comp == "blend" else 1.2,
+                    ls="--" if comp == "blend" else "-",
+                )
             ax.axvline(t[s.snapshot_step], color="0.6", lw=0.8)
             ax.set_ylim(-1.05, 1.05)
             ax.grid(alpha=0.3)
             if j == 0:
-                ax.set_ylabel("steering command (+ left)" if what == "steer"
-                              else "acceleration command (- brake)")
+                ax.set_ylabel(
+                    "steering command (+ left)"
+                    if what == "steer"
+                    else "acceleration command (- brake)"
+                )
             if i == 0:
                 ax.set_title(f"({s.key}) {s.title}", fontsize=10)
             else:
                 ax.set_xlabel("time [s]")
     axes[0, 0].legend(fontsize=8, loc="best")
-    fig.suptitle("Figure 6 (e, f) reproduced: commands of DDPG, path tracking and APF "
-                 "(weights 0.4/0.3/0.3)")
+    fig.suptitle(
+        "Figure 6 (e, f) reproduced: commands of DDPG, path tracking and APF (weights 0.4/0.3/0.3)"
+    )
     fig.tight_layout()
     cmd_png = out / "fig6_commands.png"
     _save(fig, cmd_png)
@@ -159,8 +192,9 @@ def plot(situations: Sequence[Situation], out: Path) -> tuple[Path, Path]:
         ax = axes2[0, j]
         ax.imshow(s.frame)
         ax.set_axis_off()
-        ax.set_title(f"({s.key}) {s.title}\nt = {s.trace['t_s'].iloc[s.snapshot_step]:.1f} s",
-                     fontsize=9)
+        ax.set_title(
+            f"({s.key}) {s.title}\nt = {s.trace['t_s'].iloc[s.snapshot_step]:.1f} s", fontsize=9
+        )
     fig.tight_layout()
     snap_png = out / "fig6_snapshots.png"
     _save(fig, snap_png)
@@ -175,8 +209,10 @@ def _save(fig: object, path: Path) -> None:
 
 
 def _write_table(df: pd.DataFrame, out: Path) -> None:
-    for path, text in ((out / "fig6_commands.csv", df.to_csv(index=False)),
-                       (out / "fig6_commands.md", df.to_markdown(index=False, floatfmt=".3f"))):
+    for path, text in (
+        (out / "fig6_commands.csv", df.to_csv(index=False)),
+        (out / "fig6_commands.md", df.to_markdown(index=False, floatfmt=".3f")),
+    ):
         tmp = path.with_name(path.name + ".part")
         tmp.write_text(text)
         os.replace(tmp, path)

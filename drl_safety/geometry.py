@@ -59,8 +59,9 @@ def ray_cast(
     return out
 
 
-def rect_corners(cx: FloatArray, cy: FloatArray, heading: FloatArray, length: FloatArray,
-                 width: FloatArray) -> FloatArray:
+def rect_corners(
+    cx: FloatArray, cy: FloatArray, heading: FloatArray, length: FloatArray, width: FloatArray
+) -> FloatArray:
     """Corners of oriented rectangles, shape (M, 4, 2), counter-clockwise from rear-right.
 
     ``(cx, cy)`` is the rectangle centre [m], ``heading`` its long axis [rad].

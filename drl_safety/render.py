@@ -31,8 +31,9 @@ OPP = (230, 60, 50)
 RAY = (255, 220, 60)
 
 
-def render_frame(env: SumoDrivingEnv, size_px: int = SIZE_PX, view_m: float = VIEW_M,
-                 rays: bool = True) -> NDArray[np.uint8]:
+def render_frame(
+    env: SumoDrivingEnv, size_px: int = SIZE_PX, view_m: float = VIEW_M, rays: bool = True
+) -> NDArray[np.uint8]:
     """Draw the scene around the ego, north up, ego in the centre."""
     st = env.state
     if st is None:
@@ -74,17 +75,23 @@ def render_frame(env: SumoDrivingEnv, size_px: int = SIZE_PX, view_m: float = VI
         for c in corners:
             draw.polygon(px(c), fill=OPP, outline=(0, 0, 0))
     p = env.params
-    ego = rect_corners(np.array([st.x]), np.array([st.y]), np.array([st.psi]),
-                       np.array([p.length]), np.array([p.width]))[0]
+    ego = rect_corners(
+        np.array([st.x]),
+        np.array([st.y]),
+        np.array([st.psi]),
+        np.array([p.length]),
+        np.array([p.width]),
+    )[0]
     draw.polygon(px(ego), fill=EGO, outline=(255, 255, 255))
-    info = env._last_info
-    text = f"t={info.get('sim_time_s', 0):.1f}s v={3.6 * info.get('speed_mps', 0):.0f}km/h"
+    last = env._last_info
+    text = f"t={last.get('sim_time_s', 0):.1f}s v={3.6 * last.get('speed_mps', 0):.0f}km/h"
     draw.text((6, 6), text, fill=(255, 255, 255))
     return np.asarray(img, dtype=np.uint8)
 
 
-def save_video(frames: Sequence[NDArray[np.uint8]], path: str | os.PathLike[str],
-               fps: int = 10) -> Path:
+def save_video(
+    frames: Sequence[NDArray[np.uint8]], path: str | os.PathLike[str], fps: int = 10
+) -> Path:
     """Write frames to ``path``: ``.gif`` with Pillow, ``.mp4`` with imageio's ffmpeg plugin.
 
     Written to a temporary file first and moved into place, so a partial file never remains.
@@ -96,15 +103,21 @@ def save_video(frames: Sequence[NDArray[np.uint8]], path: str | os.PathLike[str]
     suffix = out.suffix.lower()
     if suffix == ".gif":
         imgs = [Image.fromarray(f) for f in frames]
-        imgs[0].save(tmp, save_all=True, append_images=imgs[1:], duration=int(1000 / fps),
-                     loop=0, format="GIF")
+        imgs[0].save(
+            tmp,
+            save_all=True,
+            append_images=imgs[1:],
+            duration=int(1000 / fps),
+            loop=0,
+            format="GIF",
+        )
     elif suffix == ".mp4":
         import imageio.v2 as imageio
 
         try:
-            with imageio.get_writer(tmp, fps=fps, format="FFMPEG") as w:  # type: ignore[call-arg]
+            with imageio.get_writer(tmp, fps=fps, format="FFMPEG") as w:
                 for f in frames:
-                    w.append_data(f)
+                    w.append_data(f)  # type: ignore[attr-defined]
         except (ImportError, ValueError) as exc:
             raise RuntimeError(
                 "MP4 needs the imageio-ffmpeg package (pip install imageio-ffmpeg); "

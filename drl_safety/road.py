@@ -9,6 +9,7 @@ centreline segments, so a query costs a handful of numpy operations on ~10-50 ca
 from __future__ import annotations
 
 import functools
+import itertools
 import math
 import os
 import xml.etree.ElementTree as ET
@@ -79,7 +80,9 @@ class Road:
         try:
             net = sumolib.net.readNet(str(path), withInternal=True)
         except Exception as exc:  # sumolib raises SAX/parse errors of several types
-            raise NetworkError(f"net file {str(path)!r} is not a valid SUMO network: {exc}") from exc
+            raise NetworkError(
+                f"net file {str(path)!r} is not a valid SUMO network: {exc}"
+            ) from exc
         edges = [e for e in net.getEdges(withInternal=False) if e.getFunction() == ""]
         if not edges:
             raise NetworkError(f"net file {str(path)!r} contains no drivable edges")
@@ -185,8 +188,10 @@ class Road:
                 if poly.is_valid and poly.area > 0:
                     polys.append(poly)
         # a 5 cm closing removes slivers between lane polygons and junction shapes
-        area = shapely.union_all(polys).buffer(0.05, join_style="mitre").buffer(
-            -0.05, join_style="mitre"
+        area = (
+            shapely.union_all(polys)
+            .buffer(0.05, join_style="mitre")
+            .buffer(-0.05, join_style="mitre")
         )
         area = shapely.simplify(area, 0.005)
         shapely.prepare(area)
@@ -238,8 +243,9 @@ class Road:
         ln = self.seg_len[seg]
         lateral = (dx * py[k] - dy * px[k]) / ln  # cross(d, p) / |d|: left positive
         s = self.seg_s[seg] + float(t[k]) * ln
-        return LanePoint(int(self.seg_lane[seg]), float(s), float(lateral),
-                         float(self.seg_heading[seg]))
+        return LanePoint(
+            int(self.seg_lane[seg]), float(s), float(lateral), float(self.seg_heading[seg])
+        )
 
     def boundary_segments(self, x: float, y: float, reach: float) -> tuple[FloatArray, FloatArray]:
         """Boundary segments that may lie within ``reach`` [m] of ``(x, y)`` (a superset)."""
@@ -276,10 +282,8 @@ class Road:
             raise RouteError("ego route is empty")
         unknown = [e for e in edges if e not in self.edge_lanes]
         if unknown:
-            raise RouteError(
-                f"ego route names edges not in {self.path.name}: {unknown}"
-            )
-        for a, b in zip(edges, edges[1:], strict=False):
+            raise RouteError(f"ego route names edges not in {self.path.name}: {unknown}")
+        for a, b in itertools.pairwise(edges):
             if not self._connected(a, b):
                 raise RouteError(f"ego route is not connected: edge {a!r} does not lead to {b!r}")
         closed = len(edges) >= 1 and self._connected(edges[-1], edges[0])
@@ -297,9 +301,7 @@ class Road:
         return Route(edges, closed, pos, edge_start, via_start)
 
     def _connected(self, a: str, b: str) -> bool:
-        return any(
-            o.getID() == b for o in self.net.getEdge(a).getOutgoing()
-        )
+        return any(o.getID() == b for o in self.net.getEdge(a).getOutgoing())
 
     def _via_lanes(self, a: str, b: str) -> list[str]:
         out = []
@@ -310,15 +312,22 @@ class Road:
         return out
 
     def _via_length(self, a: str, b: str) -> float:
-        lengths = [self.lanes[self.lane_index[v]].length for v in self._via_lanes(a, b)
-                   if v in self.lane_index]
+        lengths = [
+            self.lanes[self.lane_index[v]].length
+            for v in self._via_lanes(a, b)
+            if v in self.lane_index
+        ]
         return float(np.mean(lengths)) if lengths else 0.0
 
     def default_route(self) -> tuple[str, ...]:
         """A sensible ego route: the loop of a closed circuit, else the longest simple path."""
         normal = sorted(self.edge_lanes)
-        out = {e: sorted(o.getID() for o in self.net.getEdge(e).getOutgoing()
-                         if o.getID() in self.edge_lanes) for e in normal}
+        out = {
+            e: sorted(
+                o.getID() for o in self.net.getEdge(e).getOutgoing() if o.getID() in self.edge_lanes
+            )
+            for e in normal
+        }
         # closed loop: follow unique successors from each edge
         for start in normal:
             path = [start]
@@ -403,8 +412,9 @@ class Road:
         return path
 
 
-def _segment_distance(x: float, y: float, a: FloatArray, d: FloatArray,
-                      len2: FloatArray) -> FloatArray:
+def _segment_distance(
+    x: float, y: float, a: FloatArray, d: FloatArray, len2: FloatArray
+) -> FloatArray:
     """Distance [m] from a point to each segment ``a + t d``, t in [0, 1]."""
     px = x - a[:, 0]
     py = y - a[:, 1]

@@ -12,6 +12,7 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from gymnasium import spaces
@@ -29,8 +30,27 @@ TRACK_PRESETS: dict[str, tuple[float, ...]] = {
     # SCR manual default: -90..+90 degrees every 10 degrees
     "scr": tuple(float(a) for a in range(-90, 91, 10)),
     # gym_torcs fan, denser straight ahead
-    "gym_torcs": (-45, -19, -12, -7, -4, -2.5, -1.7, -1, -0.5, 0,
-                  0.5, 1, 1.7, 2.5, 4, 7, 12, 19, 45),
+    "gym_torcs": (
+        -45,
+        -19,
+        -12,
+        -7,
+        -4,
+        -2.5,
+        -1.7,
+        -1,
+        -0.5,
+        0,
+        0.5,
+        1,
+        1.7,
+        2.5,
+        4,
+        7,
+        12,
+        19,
+        45,
+    ),
 }
 
 # Observation keys and their (shape, low, high, normalising scale) for the flat vector.
@@ -52,7 +72,14 @@ OBS_LAYOUT: dict[str, tuple[int, float, float, float]] = {
 
 # The paper's DDPG inputs (section 4.1): no opponent sensors.
 DDPG_KEYS: tuple[str, ...] = (
-    "focus", "track", "speedX", "speedY", "rpm", "wheelSpinVel", "trackPos", "angle",
+    "focus",
+    "track",
+    "speedX",
+    "speedY",
+    "rpm",
+    "wheelSpinVel",
+    "trackPos",
+    "angle",
 )
 
 
@@ -68,16 +95,28 @@ class SensorConfig:
     def __post_init__(self) -> None:
         if self.track_angles_deg is None:
             if self.track_preset not in TRACK_PRESETS:
-                raise ConfigError("SensorConfig", "track_preset", self.track_preset,
-                                  f"unknown sensor preset; choose one of {sorted(TRACK_PRESETS)}")
+                raise ConfigError(
+                    "SensorConfig",
+                    "track_preset",
+                    self.track_preset,
+                    f"unknown sensor preset; choose one of {sorted(TRACK_PRESETS)}",
+                )
         else:
             a = np.asarray(self.track_angles_deg, dtype=float)
             if a.shape != (19,) or not np.all(np.isfinite(a)) or np.any(np.abs(a) > 180):
-                raise ConfigError("SensorConfig", "track_angles_deg", self.track_angles_deg,
-                                  "need 19 finite angles in [-180, 180] degrees")
+                raise ConfigError(
+                    "SensorConfig",
+                    "track_angles_deg",
+                    self.track_angles_deg,
+                    "need 19 finite angles in [-180, 180] degrees",
+                )
         if not (math.isfinite(self.focus_deg) and abs(self.focus_deg) <= 90):
-            raise ConfigError("SensorConfig", "focus_deg", self.focus_deg,
-                              "focus direction must be within [-90, 90] degrees")
+            raise ConfigError(
+                "SensorConfig",
+                "focus_deg",
+                self.focus_deg,
+                "focus direction must be within [-90, 90] degrees",
+            )
         if not (math.isfinite(self.range_m) and self.range_m > 0):
             raise ConfigError("SensorConfig", "range_m", self.range_m, "must be > 0")
 
@@ -93,8 +132,15 @@ class SensorConfig:
         return np.radians(self.focus_deg + np.arange(-2.0, 3.0))
 
 
-def rangefinders(x: float, y: float, heading: float, rel_angles: FloatArray,
-                 seg_a: FloatArray, seg_d: FloatArray, range_m: float) -> FloatArray:
+def rangefinders(
+    x: float,
+    y: float,
+    heading: float,
+    rel_angles: FloatArray,
+    seg_a: FloatArray,
+    seg_d: FloatArray,
+    range_m: float,
+) -> FloatArray:
     """Distances [m] from ``(x, y)`` along heading-relative rays to the road boundary.
 
     When every ray points within +-90 degrees of the heading, segments wholly behind the car
@@ -109,8 +155,9 @@ def rangefinders(x: float, y: float, heading: float, rel_angles: FloatArray,
     return ray_cast(x, y, rel_angles + heading, seg_a, seg_d, range_m)
 
 
-def opponent_sectors(x: float, y: float, heading: float, opp_xy: FloatArray,
-                     range_m: float = SENSOR_RANGE_M) -> tuple[FloatArray, FloatArray]:
+def opponent_sectors(
+    x: float, y: float, heading: float, opp_xy: FloatArray, range_m: float = SENSOR_RANGE_M
+) -> tuple[FloatArray, FloatArray]:
     """36 sector distances [m] to the closest opponent centre, and each opponent's distance.
 
     ``opp_xy`` (M, 2) holds opponent centres in world coordinates.
@@ -130,15 +177,17 @@ def opponent_sectors(x: float, y: float, heading: float, opp_xy: FloatArray,
 
 def observation_space(n_track: int = 19) -> spaces.Dict:
     """The named Dict observation space (float32 arrays)."""
-    d = {}
+    d: dict[str, spaces.Space[Any]] = {}
     for key, (n, lo, hi, _) in OBS_LAYOUT.items():
         shape = (n_track,) if key == "track" else (n,)
         d[key] = spaces.Box(lo, hi, shape, dtype=np.float32)
     return spaces.Dict(d)
 
 
-def flatten(obs: Mapping[str, NDArray[np.floating]], keys: Sequence[str] = DDPG_KEYS,
-            ) -> NDArray[np.float32]:
+def flatten(
+    obs: Mapping[str, NDArray[np.floating]],
+    keys: Sequence[str] = DDPG_KEYS,
+) -> NDArray[np.float32]:
     """Concatenate ``keys`` of an observation into one vector, each scaled to about [-1, 1]."""
     return np.concatenate(
         [np.asarray(obs[k], dtype=np.float32) / np.float32(OBS_LAYOUT[k][3]) for k in keys]

@@ -22,8 +22,13 @@ from drl_safety.geometry import FloatArray
 
 EGO_ID = "ego"
 EGO_TYPE = "ego_type"
-_VARS = (libsumo.VAR_POSITION, libsumo.VAR_ANGLE, libsumo.VAR_SPEED, libsumo.VAR_LENGTH,
-         libsumo.VAR_WIDTH)
+_VARS = (
+    libsumo.VAR_POSITION,
+    libsumo.VAR_ANGLE,
+    libsumo.VAR_SPEED,
+    libsumo.VAR_LENGTH,
+    libsumo.VAR_WIDTH,
+)
 MATCH_THRESHOLD_M = 8.0  # moveToXY lane-search radius [m]; SUMO's default of 100 m costs more
 _active: list[Sim] = []  # libsumo allows one simulation per process
 
@@ -78,8 +83,15 @@ class Sim:
         self._context_range = 200.0
 
     # ----------------------------------------------------------------------------- lifecycle
-    def start(self, net_file: Path, route_files: Sequence[Path] = (), *, seed: int,
-              step_length: float = 0.1, extra_args: Sequence[str] = ()) -> None:
+    def start(
+        self,
+        net_file: Path,
+        route_files: Sequence[Path] = (),
+        *,
+        seed: int,
+        step_length: float = 0.1,
+        extra_args: Sequence[str] = (),
+    ) -> None:
         """Start SUMO on ``net_file`` (teleporting off, collisions kept and reported)."""
         if self.running:
             self.close()
@@ -89,17 +101,29 @@ class Sim:
                 "close the other env first or use one process per env (AsyncVectorEnv)"
             )
         args = [
-            sumo_binary(), "-n", str(net_file),
-            "--step-length", repr(float(step_length)),
-            "--seed", str(int(seed)),
-            "--time-to-teleport", "-1",
-            "--collision.action", "warn",
-            "--collision.check-junctions", "true",
-            "--collision.mingap-factor", "0",
-            "--no-step-log", "true",
-            "--no-warnings", "true",
-            "--duration-log.disable", "true",
-            "--begin", "0",
+            sumo_binary(),
+            "-n",
+            str(net_file),
+            "--step-length",
+            repr(float(step_length)),
+            "--seed",
+            str(int(seed)),
+            "--time-to-teleport",
+            "-1",
+            "--collision.action",
+            "warn",
+            "--collision.check-junctions",
+            "true",
+            "--collision.mingap-factor",
+            "0",
+            "--no-step-log",
+            "true",
+            "--no-warnings",
+            "true",
+            "--duration-log.disable",
+            "true",
+            "--begin",
+            "0",
         ]
         if route_files:
             args += ["-r", ",".join(str(p) for p in route_files)]
@@ -135,8 +159,19 @@ class Sim:
             raise SumoError(f"SUMO step failed at t={self.time_s}: {exc}") from exc
 
     # ----------------------------------------------------------------------------- ego
-    def add_ego(self, edges: Sequence[str], *, lane: int, x: float, y: float, heading: float,
-                speed: float, length: float, width: float, sumo_driven: bool = False) -> None:
+    def add_ego(
+        self,
+        edges: Sequence[str],
+        *,
+        lane: int,
+        x: float,
+        y: float,
+        heading: float,
+        speed: float,
+        length: float,
+        width: float,
+        sumo_driven: bool = False,
+    ) -> None:
         """Insert the ego at a centre pose; SUMO sees it from the next step on.
 
         With ``sumo_driven`` SUMO's own car-following and lane-change models drive it along
@@ -147,15 +182,22 @@ class Sim:
         libsumo.vehicletype.setLength(EGO_TYPE, length)
         libsumo.vehicletype.setWidth(EGO_TYPE, width)
         libsumo.vehicletype.setColor(EGO_TYPE, (30, 90, 255, 255))
-        libsumo.vehicle.add(EGO_ID, "ego_route", typeID=EGO_TYPE, departLane=str(lane),
-                            departPos="base", departSpeed=f"{max(speed, 0.0):.6f}")
+        libsumo.vehicle.add(
+            EGO_ID,
+            "ego_route",
+            typeID=EGO_TYPE,
+            departLane=str(lane),
+            departPos="base",
+            departSpeed=f"{max(speed, 0.0):.6f}",
+        )
         self.ego_length = length
         if not sumo_driven:
             libsumo.vehicle.setSpeedMode(EGO_ID, 0)
             libsumo.vehicle.setLaneChangeMode(EGO_ID, 0)
         self.place_ego(x, y, heading)
-        libsumo.vehicle.subscribeContext(EGO_ID, libsumo.CMD_GET_VEHICLE_VARIABLE,
-                                         self._context_range, list(_VARS))
+        libsumo.vehicle.subscribeContext(
+            EGO_ID, libsumo.CMD_GET_VEHICLE_VARIABLE, self._context_range, list(_VARS)
+        )
 
     def place_ego(self, x: float, y: float, heading: float) -> None:
         """Put the ego's footprint centre at ``(x, y)`` with ``heading``; applied at the next step.
@@ -169,8 +211,9 @@ class Sim:
         angle = heading_to_nav(heading)
         try:
             # a small match radius makes SUMO's lane search several times cheaper
-            libsumo.vehicle.moveToXY(EGO_ID, "", -1, fx, fy, angle, keepRoute=2,
-                                     matchThreshold=MATCH_THRESHOLD_M)
+            libsumo.vehicle.moveToXY(
+                EGO_ID, "", -1, fx, fy, angle, keepRoute=2, matchThreshold=MATCH_THRESHOLD_M
+            )
         except libsumo.TraCIException:
             libsumo.vehicle.moveToXY(EGO_ID, "", -1, fx, fy, angle, keepRoute=2)
 
@@ -193,15 +236,25 @@ class Sim:
             ex, ey = ego_vars[libsumo.VAR_POSITION]
             h = nav_to_heading(ego_vars[libsumo.VAR_ANGLE])
             half = 0.5 * ego_vars[libsumo.VAR_LENGTH]
-            ego = (ex - half * math.cos(h), ey - half * math.sin(h), h,
-                   float(ego_vars[libsumo.VAR_SPEED]))
+            ego = (
+                ex - half * math.cos(h),
+                ey - half * math.sin(h),
+                h,
+                float(ego_vars[libsumo.VAR_SPEED]),
+            )
         if not res:
             return _EMPTY, ego
         ids = tuple(res)
-        pos, ang, spd, lng, wid = (libsumo.VAR_POSITION, libsumo.VAR_ANGLE, libsumo.VAR_SPEED,
-                                   libsumo.VAR_LENGTH, libsumo.VAR_WIDTH)
-        arr = np.array([(*v[pos], v[ang], v[spd], v[lng], v[wid]) for v in res.values()],
-                       dtype=float)
+        pos, ang, spd, lng, wid = (
+            libsumo.VAR_POSITION,
+            libsumo.VAR_ANGLE,
+            libsumo.VAR_SPEED,
+            libsumo.VAR_LENGTH,
+            libsumo.VAR_WIDTH,
+        )
+        arr = np.array(
+            [(*v[pos], v[ang], v[spd], v[lng], v[wid]) for v in res.values()], dtype=float
+        )
         heading = np.radians(90.0 - arr[:, 2])
         speed, length, width = arr[:, 3], arr[:, 4], arr[:, 5]
         half = 0.5 * length
@@ -219,12 +272,25 @@ class Sim:
         """Define a route (edge list)."""
         libsumo.route.add(route_id, list(edges))
 
-    def add_vehicle(self, veh_id: str, route_id: str, *, type_id: str = "DEFAULT_VEHTYPE",
-                    depart_lane: int | str = "best", depart_pos: float | str = "base",
-                    depart_speed: float | str = "max") -> None:
+    def add_vehicle(
+        self,
+        veh_id: str,
+        route_id: str,
+        *,
+        type_id: str = "DEFAULT_VEHTYPE",
+        depart_lane: int | str = "best",
+        depart_pos: float | str = "base",
+        depart_speed: float | str = "max",
+    ) -> None:
         """Add a vehicle; SUMO inserts it at the next step (or later if its place is taken)."""
-        libsumo.vehicle.add(veh_id, route_id, typeID=type_id, departLane=str(depart_lane),
-                            departPos=str(depart_pos), departSpeed=str(depart_speed))
+        libsumo.vehicle.add(
+            veh_id,
+            route_id,
+            typeID=type_id,
+            departLane=str(depart_lane),
+            departPos=str(depart_pos),
+            departSpeed=str(depart_speed),
+        )
 
     def copy_vtype(self, src: str, dst: str, **params: float | str) -> None:
         """Create vehicle type ``dst`` from ``src`` and set SUMO vType attributes on it.
@@ -236,10 +302,16 @@ class Sim:
         vt = libsumo.vehicletype
         vt.copy(src, dst)
         setters = {
-            "maxSpeed": vt.setMaxSpeed, "accel": vt.setAccel, "decel": vt.setDecel,
-            "emergencyDecel": vt.setEmergencyDecel, "length": vt.setLength,
-            "width": vt.setWidth, "minGap": vt.setMinGap, "tau": vt.setTau,
-            "speedFactor": vt.setSpeedFactor, "speedDev": vt.setSpeedDeviation,
+            "maxSpeed": vt.setMaxSpeed,
+            "accel": vt.setAccel,
+            "decel": vt.setDecel,
+            "emergencyDecel": vt.setEmergencyDecel,
+            "length": vt.setLength,
+            "width": vt.setWidth,
+            "minGap": vt.setMinGap,
+            "tau": vt.setTau,
+            "speedFactor": vt.setSpeedFactor,
+            "speedDev": vt.setSpeedDeviation,
             "imperfection": vt.setImperfection,
         }
         for key, value in params.items():
@@ -294,8 +366,7 @@ class Sim:
         fx, fy = libsumo.vehicle.getPosition(veh_id)
         h = nav_to_heading(libsumo.vehicle.getAngle(veh_id))
         half = 0.5 * libsumo.vehicle.getLength(veh_id)
-        return fx - half * math.cos(h), fy - half * math.sin(h), h, libsumo.vehicle.getSpeed(
-            veh_id)
+        return fx - half * math.cos(h), fy - half * math.sin(h), h, libsumo.vehicle.getSpeed(veh_id)
 
     def vehicle_lane(self, veh_id: str) -> tuple[str, int, float]:
         """Edge id, lane index and lane position [m, front bumper] of a vehicle."""

@@ -16,8 +16,22 @@ from drl_safety.errors import ConfigError
 from drl_safety.road import Road, Route
 from drl_safety.sim import Sim
 
-CAR_FOLLOW_MODELS = ("Krauss", "KraussPS", "KraussOrig1", "IDM", "IDMM", "EIDM", "ACC", "CACC",
-                     "W99", "Wiedemann", "BKerner", "SmartSK", "Daniel1", "PWagner2009")
+CAR_FOLLOW_MODELS = (
+    "Krauss",
+    "KraussPS",
+    "KraussOrig1",
+    "IDM",
+    "IDMM",
+    "EIDM",
+    "ACC",
+    "CACC",
+    "W99",
+    "Wiedemann",
+    "BKerner",
+    "SmartSK",
+    "Daniel1",
+    "PWagner2009",
+)
 LOOP_REPEATS = 200  # a circulating vehicle's route: the loop this many times
 
 
@@ -61,24 +75,38 @@ class TrafficSpec:
 
     def __post_init__(self) -> None:
         src = "TrafficSpec"
-        for key in ("density_veh_per_km_lane", "speed_factor_mean", "speed_factor_dev",
-                    "lc_eagerness", "clear_zone_m"):
+        for key in (
+            "density_veh_per_km_lane",
+            "speed_factor_mean",
+            "speed_factor_dev",
+            "lc_eagerness",
+            "clear_zone_m",
+        ):
             v = getattr(self, key)
             if not (isinstance(v, int | float) and math.isfinite(v) and v >= 0):
                 raise ConfigError(src, key, v, "must be finite and >= 0")
         if self.density_veh_per_km_lane > 200:
-            raise ConfigError(src, "density_veh_per_km_lane", self.density_veh_per_km_lane,
-                              "above jam density (200 veh/km/lane)")
+            raise ConfigError(
+                src,
+                "density_veh_per_km_lane",
+                self.density_veh_per_km_lane,
+                "above jam density (200 veh/km/lane)",
+            )
         if self.car_follow_model not in CAR_FOLLOW_MODELS:
-            raise ConfigError(src, "car_follow_model", self.car_follow_model,
-                              f"unknown SUMO car-following model; one of {CAR_FOLLOW_MODELS}")
+            raise ConfigError(
+                src,
+                "car_follow_model",
+                self.car_follow_model,
+                f"unknown SUMO car-following model; one of {CAR_FOLLOW_MODELS}",
+            )
         if self.count is not None and (not isinstance(self.count, int) or self.count < 0):
             raise ConfigError(src, "count", self.count, "must be an int >= 0")
         if not self.vtypes:
             raise ConfigError(src, "vtypes", self.vtypes, "need at least one vehicle type")
         if sum(v.share for v in self.vtypes) <= 0:
-            raise ConfigError(src, "vtypes", [v.share for v in self.vtypes],
-                              "shares must sum to > 0")
+            raise ConfigError(
+                src, "vtypes", [v.share for v in self.vtypes], "shares must sum to > 0"
+            )
 
     def sumo_args(self) -> list[str]:
         """SUMO command-line options this traffic needs."""
@@ -117,10 +145,19 @@ class TrafficGenerator:
         lc = 1.0 * spec.lc_eagerness
         for vt in spec.vtypes:
             sim.copy_vtype(
-                "DEFAULT_VEHTYPE", f"opp_{vt.name}", length=vt.length, width=vt.width,
-                maxSpeed=vt.max_speed, accel=vt.accel, decel=vt.decel, minGap=vt.min_gap,
-                tau=vt.tau, imperfection=vt.sigma, speedFactor=spec.speed_factor_mean,
-                speedDev=spec.speed_factor_dev, lcSpeedGain=lc,
+                "DEFAULT_VEHTYPE",
+                f"opp_{vt.name}",
+                length=vt.length,
+                width=vt.width,
+                maxSpeed=vt.max_speed,
+                accel=vt.accel,
+                decel=vt.decel,
+                minGap=vt.min_gap,
+                tau=vt.tau,
+                imperfection=vt.sigma,
+                speedFactor=spec.speed_factor_mean,
+                speedDev=spec.speed_factor_dev,
+                lcSpeedGain=lc,
             )
         shares = np.array([v.share for v in spec.vtypes], dtype=float)
         self._p = shares / shares.sum()
@@ -128,8 +165,7 @@ class TrafficGenerator:
         lane_counts = [len(self.road.edge_lanes[e]) for e in edges]
         lengths = [self.road.net.getEdge(e).getLength() for e in edges]
         lane_km = sum(n * ln for n, ln in zip(lane_counts, lengths, strict=True)) / 1000.0
-        n = spec.count if spec.count is not None else int(round(
-            spec.density_veh_per_km_lane * lane_km))
+        n = spec.count if spec.count is not None else round(spec.density_veh_per_km_lane * lane_km)
         # candidate slots: every (edge, lane) at spacing >= 8 m, sampled without replacement
         slots = []
         for k, (e, nl, ln) in enumerate(zip(edges, lane_counts, lengths, strict=True)):
@@ -144,18 +180,30 @@ class TrafficGenerator:
                 for lane in range(nl):
                     slots.append((k, lane, float(pos)))
         n = min(n, len(slots))
-        chosen = rng.choice(len(slots), size=n, replace=False) if n else []
+        chosen = rng.choice(len(slots), size=n, replace=False) if n else np.zeros(0, int)
         for idx in sorted(int(i) for i in chosen):
             k, lane, pos = slots[idx]
             self._add(sim, rng, k, lane, pos, depart_speed="desired")
         return n
 
-    def _add(self, sim: Sim, rng: np.random.Generator, edge_pos: int, lane: int | str,
-             pos: float | str, depart_speed: float | str) -> None:
+    def _add(
+        self,
+        sim: Sim,
+        rng: np.random.Generator,
+        edge_pos: int,
+        lane: int | str,
+        pos: float | str,
+        depart_speed: float | str,
+    ) -> None:
         vt = self.spec.vtypes[int(rng.choice(len(self._p), p=self._p))]
-        sim.add_vehicle(f"opp{self._n}", self._route_from(sim, edge_pos),
-                        type_id=f"opp_{vt.name}", depart_lane=lane, depart_pos=pos,
-                        depart_speed=depart_speed)
+        sim.add_vehicle(
+            f"opp{self._n}",
+            self._route_from(sim, edge_pos),
+            type_id=f"opp_{vt.name}",
+            depart_lane=lane,
+            depart_pos=pos,
+            depart_speed=depart_speed,
+        )
         self._n += 1
 
     def step(self, sim: Sim, rng: np.random.Generator, dt: float) -> None:

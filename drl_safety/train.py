@@ -3,9 +3,11 @@
 Usage (``python -m drl_safety.train``)::
 
 
-    python -m drl_safety.train --steps 1000000 --out runs/ddpg-paper --save-buffer \\
-        --export drl_safety/policies/default
-    python -m drl_safety.train --out runs/ddpg-paper --steps 2000000 --resume   # continue
+    python -m drl_safety.train --out runs/default --export drl_safety/policies/default
+    python -m drl_safety.train --out runs/default --steps 100000 --resume   # continue
+
+The defaults (``SUMO_ENV_DEFAULTS``, ``SUMO_DDPG_DEFAULTS``: 60 000 steps on ``train_circuit``,
+fixed-start evaluations every 5 000 steps from each of the 3 lanes) made the shipped policy.
 
 Writes into ``--out``:
 
@@ -84,11 +86,35 @@ TRAINER_VERSION = 1
 # Training env options for the SUMO env (overridable in the --config TOML's [env] table).
 SUMO_ENV_DEFAULTS: dict[str, Any] = {
     "route_file": None,
-    "random_start": True,
-    "max_steps": 3000,  # 300 s at the default 0.1 s step: a time limit, truncated, not terminal
-    "reward": "paper",
-    "stall_timeout_s": 10.0,  # slower than 0.5 m/s for this long ends the episode (terminal)
+    "random_start": True,  # uniform position along the loop and random lane...
+    "ego_speed": 5.0,  # ...at a speed uniform in [5, 20] m/s [m/s]
+    "ego_speed_max": 20.0,
+    "max_steps": 1500,  # 150 s at the default 0.1 s step: a time limit, truncated, not terminal
+    # The gym_torcs variant of the paper's reward (speed along the axis minus lateral speed and
+    # off-centre penalties, same /150 scale). The paper's own reward learned full throttle and
+    # weaving at 35-40 m/s in every run we made (README: "Training"); this one laps in minutes.
+    "reward": "gym_torcs",
+    "stall_timeout_s": 4.0,  # slower than 0.5 m/s for this long ends the episode (terminal)
 }
+# DDPGConfig values for the SUMO env where the paper is silent (its own values, section 4.1,
+# stay: 400-300 nets, learning rates 1e-4/1e-3, gamma 0.99, batch 64). A --config file
+# overrides these.
+SUMO_DDPG_DEFAULTS: dict[str, Any] = {
+    "tau": 0.005,  # Lillicrap's 0.001 propagated crash values ~5x slower
+    "learning_starts": 5000,
+    "warmup_random_actions": True,  # uniform random actions until learning starts
+    "noise_theta": [0.6, 1.0],  # OU per action: steering, acceleration
+    "noise_sigma": [0.15, 0.3],
+    "noise_mean": [0.0, 0.0],
+    "noise_dt": 0.1,  # the env's step [s]
+    "noise_scale_initial": 1.0,
+    "noise_scale_final": 0.2,
+    "noise_decay_steps": 50_000,
+    "buffer_size": 200_000,
+}
+DEFAULT_STEPS = 60_000
+DEFAULT_EVAL_EVERY = 5_000  # SUMO env: fixed-start evaluations, the best policy is kept
+DEFAULT_EVAL_EPISODES = 3  # one from each lane of the start edge
 
 
 # --------------------------------------------------------------------------- env
@@ -165,9 +191,11 @@ def make_env(env_id: str, net: str, env_options: Mapping[str, Any]) -> TrainingE
 # --------------------------------------------------------------------------- config
 def load_run_config(path: Path | None, env_id: str) -> tuple[DDPGConfig, dict[str, Any]]:
     """DDPGConfig and env options from a TOML file with optional [ddpg] and [env] tables."""
-    env_options = dict(SUMO_ENV_DEFAULTS) if env_id == SUMO_ENV_ID else {}
+    sumo = env_id == SUMO_ENV_ID
+    env_options = dict(SUMO_ENV_DEFAULTS) if sumo else {}
+    ddpg_defaults = dict(SUMO_DDPG_DEFAULTS) if sumo else {}
     if path is None:
-        return DDPGConfig(), env_options
+        return config_from_dict(ddpg_defaults, source="SUMO_DDPG_DEFAULTS"), env_options
     source = str(path)
     try:
         data = tomllib.loads(path.read_text(encoding="utf-8"))
@@ -181,7 +209,7 @@ def load_run_config(path: Path | None, env_id: str) -> tuple[DDPGConfig, dict[st
     for table in ("ddpg", "env"):
         if not isinstance(data.get(table, {}), dict):
             raise ConfigError(source, table, data[table], "expected a table")
-    config = config_from_dict(data.get("ddpg", {}), source=f"{source} [ddpg]")
+    config = config_from_dict({**ddpg_defaults, **data.get("ddpg", {})}, source=f"{source} [ddpg]")
     env_options.update(data.get("env", {}))
     return config, env_options
 
@@ -353,13 +381,19 @@ def _finite_or_nan(x: Any) -> float:
     return value if math.isfinite(value) else math.nan
 
 
-def run_episode_eval(agent: DDPGAgent, tenv: TrainingEnv, seed: int) -> tuple[float, int, float]:
+def run_episode_eval(
+    agent: DDPGAgent,
+    tenv: TrainingEnv,
+    seed: int,
+    index: int = 0,
+) -> tuple[float, int, float]:
     """One deterministic (noise-free) episode; nothing is stored. Returns (return, length, m).
 
-    The SUMO env starts it from the fixed start of the route (no random start), so evaluations
-    at different steps are comparable: a longer distance in the time limit is a better policy.
+    The SUMO env starts evaluation ``index`` from the fixed start of the route on lane
+    ``index`` (modulo the lane count), never at random, so evaluations at different steps are
+    comparable: a longer distance in the time limit is a better policy.
     """
-    options = {"random_start": False} if tenv.obs_keys is not None else None
+    options = {"random_start": False, "ego_lane": index} if tenv.obs_keys is not None else None
     obs, _ = tenv.env.reset(seed=seed, options=options)
     x = tenv.flatten(obs)
     total, length = 0.0, 0
@@ -542,9 +576,9 @@ def train(args: argparse.Namespace) -> int:
                     )
                     if eval_log is not None and agent.env_steps >= state.next_eval_step:
                         dists = []
-                        for _ in range(args.eval_episodes):
+                        for k in range(args.eval_episodes):
                             ret, length, dist = run_episode_eval(
-                                agent, tenv, _episode_seed(episode_rng)
+                                agent, tenv, _episode_seed(episode_rng), k
                             )
                             dists.append(dist)
                             eval_log.write(
@@ -569,8 +603,11 @@ def train(args: argparse.Namespace) -> int:
                                 obs_keys=tenv.obs_keys,
                                 obs_normalisation=tenv.obs_normalisation,
                                 action_names=tenv.action_names,
-                                metadata={**run_meta(), "selected": "best fixed-start evaluation",
-                                          "eval_distance_m": mean_dist},
+                                metadata={
+                                    **run_meta(),
+                                    "selected": "best fixed-start evaluation",
+                                    "eval_distance_m": mean_dist,
+                                },
                             )
                 if args.checkpoint_every and agent.env_steps % args.checkpoint_every == 0:
                     checkpoint(between_episodes=need_reset)
@@ -598,9 +635,12 @@ def train(args: argparse.Namespace) -> int:
         bar.write(
             f"done: {agent.env_steps} steps, {state.episode} episodes, {wall_s():.0f} s; final "
             f"policy in {out / 'policy'}"
-            + (f"; best evaluation ({state.best_eval_distance:.0f} m at step "
-               f"{state.best_eval_step}) in {out / BEST_POLICY_DIR}" if state.best_eval_step >= 0
-               else "")
+            + (
+                f"; best evaluation ({state.best_eval_distance:.0f} m at step "
+                f"{state.best_eval_step}) in {out / BEST_POLICY_DIR}"
+                if state.best_eval_step >= 0
+                else ""
+            )
             + (f"; exported {chosen.name} to {args.export}" if args.export else "")
         )
     except TrainingDivergedError as exc:
@@ -634,7 +674,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument(
         "--steps",
         type=int,
-        default=1_000_000,
+        default=None,
         help="total env steps to train to (a resumed run continues up to it)",
     )
     parser.add_argument("--seed", type=int, default=None, help="seed of agent and env (default 0)")
@@ -665,10 +705,17 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument(
         "--eval-every",
         type=int,
-        default=0,
-        help="env steps between noise-free evaluation episodes (0: none)",
+        default=None,
+        help="env steps between noise-free fixed-start evaluations (0: none; default "
+        f"{DEFAULT_EVAL_EVERY} on the SUMO env, 0 otherwise)",
     )
-    parser.add_argument("--eval-episodes", type=int, default=1, help="episodes per evaluation")
+    parser.add_argument(
+        "--eval-episodes",
+        type=int,
+        default=None,
+        help=f"episodes per evaluation, one per start lane (default "
+        f"{DEFAULT_EVAL_EPISODES} on the SUMO env, 1 otherwise)",
+    )
     parser.add_argument(
         "--env-id",
         default=None,
@@ -690,6 +737,13 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     args.argv = argv
+    sumo = args.env_id in (None, SUMO_ENV_ID)
+    if args.steps is None:
+        args.steps = DEFAULT_STEPS
+    if args.eval_every is None:
+        args.eval_every = DEFAULT_EVAL_EVERY if sumo else 0
+    if args.eval_episodes is None:
+        args.eval_episodes = DEFAULT_EVAL_EPISODES if sumo else 1
     for name in ("steps", "checkpoint_every", "eval_every", "eval_episodes"):
         if getattr(args, name) < 0 or (
             name in ("steps", "eval_episodes") and getattr(args, name) < 1

@@ -424,14 +424,24 @@ TEST_SEGMENTS: tuple[Segment, ...] = (
 def train_circuit() -> NetSpec:
     """Training loop: ~3.7 km, 3 lanes, 25 m/s, CCW, radii 80-600 m, two right-handers."""
     return _loop(
-        "train_circuit", TRAIN_SEGMENTS, direction=1, edge_prefix="tr", num_lanes=3, speed=CIRCUIT_SPEED
+        "train_circuit",
+        TRAIN_SEGMENTS,
+        direction=1,
+        edge_prefix="tr",
+        num_lanes=3,
+        speed=CIRCUIT_SPEED,
     )
 
 
 def test_circuit() -> NetSpec:
     """Evaluation loop (never trained on): ~2.8 km, 3 lanes, 25 m/s, clockwise, radii 75-500 m."""
     return _loop(
-        "test_circuit", TEST_SEGMENTS, direction=-1, edge_prefix="ts", num_lanes=3, speed=CIRCUIT_SPEED
+        "test_circuit",
+        TEST_SEGMENTS,
+        direction=-1,
+        edge_prefix="ts",
+        num_lanes=3,
+        speed=CIRCUIT_SPEED,
     )
 
 

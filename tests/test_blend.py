@@ -181,7 +181,8 @@ def test_adaptive_weights_far_near_midway() -> None:
     assert mid == pytest.approx((0.2, 0.5, 0.3))
     # apf_share 1/3: freed 0.4 goes 1/3 to beta and 2/3 to gamma: (0, 0.2 + 0.1333, 0.4 + 0.2667)
     skewed = adaptive_weights(
-        make_obs(s3=2.0)["opponents"], BlendConfig(alpha=0.4, beta=0.2, gamma=0.4),
+        make_obs(s3=2.0)["opponents"],
+        BlendConfig(alpha=0.4, beta=0.2, gamma=0.4),
         AdaptiveBlendConfig(apf_share=1 / 3),
     )
     assert skewed == pytest.approx((0.0, 1 / 3, 2 / 3))

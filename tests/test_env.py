@@ -63,7 +63,7 @@ def test_straight_drive_distance_and_reward(env_factory) -> None:
     env.reset(seed=0)
     total = 0.0
     for _ in range(20):
-        _, r, term, trunc, info = env.step(np.array([0.0, 0.0], np.float32))
+        _, r, _, trunc, info = env.step(np.array([0.0, 0.0], np.float32))
         total += r
     assert trunc and info["truncated_reason"] == "time_limit"
     # 2 s at ~20 m/s (coasting loses a little to drag): about 40 m; reward = v [km/h] / 150
@@ -117,12 +117,13 @@ def test_collision_with_sumo_vehicle(tmp_path: Path, env_factory) -> None:
 def test_traffic_sees_and_reacts_to_ego(env_factory) -> None:
     # the ego stops on a one-lane road; the SUMO vehicles behind it must brake, not pass through
     spec = TrafficSpec(count=6, speed_factor_dev=0.0, clear_zone_m=30.0)
-    env = env_factory("straight_1lane", ego_speed=5.0, ego_start_pos_m=500.0, traffic=spec,
-                      max_steps=400)
+    env = env_factory(
+        "straight_1lane", ego_speed=5.0, ego_start_pos_m=500.0, traffic=spec, max_steps=400
+    )
     env.reset(seed=3)
     gaps = []
     for _ in range(300):
-        _, _, term, trunc, info = env.step(np.array([0.0, -1.0], np.float32))
+        _, _, term, _, info = env.step(np.array([0.0, -1.0], np.float32))
         gaps.append(info["min_gap_m"])
         assert not term, info["termination"]
     assert info["speed_mps"] == 0.0
@@ -140,11 +141,13 @@ def test_backwards_terminates(env_factory) -> None:
 def test_stall_timeout(env_factory) -> None:
     env = env_factory("straight_3lane", ego_speed=0.0, stall_timeout_s=1.0)
     env.reset(seed=0)
-    for i in range(30):
+    steps = 0
+    for _ in range(30):
         _, _, term, _, info = env.step(np.array([0.0, -1.0], np.float32))
+        steps += 1
         if term:
             break
-    assert info["termination"] == "stalled" and i == 9
+    assert info["termination"] == "stalled" and steps == 10
 
 
 def test_action_is_clipped_and_nan_rejected(env_factory) -> None:
@@ -165,11 +168,11 @@ def test_action_is_clipped_and_nan_rejected(env_factory) -> None:
 def test_bad_input_errors_name_the_culprit(tmp_path: Path, env_factory) -> None:
     from drl_safety.env import SumoDrivingEnv
 
-    with pytest.raises(NetworkError, match="no_such.net.xml"):
+    with pytest.raises(NetworkError, match=r"no_such\.net\.xml"):
         SumoDrivingEnv(str(tmp_path / "no_such.net.xml"))
     bad = tmp_path / "bad.net.xml"
     bad.write_text("<net><edge id='x'")
-    with pytest.raises(NetworkError, match="bad.net.xml"):
+    with pytest.raises(NetworkError, match=r"bad\.net\.xml"):
         SumoDrivingEnv(str(bad))
     routes = tmp_path / "r.rou.xml"
     routes.write_text('<routes><route id="r" edges="tr0 nowhere"/></routes>')
@@ -207,8 +210,9 @@ def test_reset_close_cycles_do_not_leak(env_factory) -> None:
 
 
 def test_render_rgb_array_and_gif(tmp_path: Path, env_factory) -> None:
-    env = env_factory("highway", ego_speed=20.0, traffic=TrafficSpec(count=30),
-                      render_mode="rgb_array")
+    env = env_factory(
+        "highway", ego_speed=20.0, traffic=TrafficSpec(count=30), render_mode="rgb_array"
+    )
     env.reset(seed=1)
     frames = []
     for _ in range(5):
@@ -241,7 +245,7 @@ def test_async_vector_env_one_sumo_per_process() -> None:
         obs, _ = envs.reset(seed=[1, 2])
         assert obs["track"].shape == (2, 19)
         for _ in range(5):
-            obs, r, term, trunc, _ = envs.step(np.zeros((2, 2), np.float32))
+            obs, r, _, _, _ = envs.step(np.zeros((2, 2), np.float32))
         assert np.all(r > 0)
     finally:
         envs.close()

@@ -39,14 +39,15 @@ def test_ray_cast_misses_return_range() -> None:
     d = np.array([[0.0, 2.0]])
     got = ray_cast(0.0, 0.0, np.radians([0.0, 180.0, 60.0]), a, d, 200.0)
     np.testing.assert_allclose(got, [10.0, 200.0, 200.0])
-    far = ray_cast(0.0, 0.0, np.array([0.0]), a + [300.0, 0.0], d, 200.0)
+    far = ray_cast(0.0, 0.0, np.array([0.0]), a + np.array([300.0, 0.0]), d, 200.0)
     assert far[0] == 200.0
     assert ray_cast(0, 0, np.array([0.0]), np.zeros((0, 2)), np.zeros((0, 2)), 50.0)[0] == 50.0
 
 
 def test_rect_corners_rotated() -> None:
-    c = rect_corners(np.array([1.0]), np.array([2.0]), np.array([math.pi / 2]), np.array([4.0]),
-                     np.array([2.0]))[0]
+    c = rect_corners(
+        np.array([1.0]), np.array([2.0]), np.array([math.pi / 2]), np.array([4.0]), np.array([2.0])
+    )[0]
     # heading north: rear-right corner is at (x + 1, y - 2)
     np.testing.assert_allclose(c[0], [2.0, 0.0], atol=1e-12)
     np.testing.assert_allclose(c[2], [0.0, 4.0], atol=1e-12)
@@ -68,8 +69,13 @@ def test_rotated_rectangle_overlap_needs_all_axes() -> None:
     # a rectangle rotated 45 degrees whose bounding box overlaps the ego but which does not
     # long axis along (1, -1), 0.6 m diagonally off the ego's front-left corner (2, 1)
     off = 0.6 / math.sqrt(2.0)
-    opp = rect_corners(np.array([2.0 + off]), np.array([1.0 + off]), np.array([-math.pi / 4]),
-                       np.array([4.0]), np.array([0.5]))
+    opp = rect_corners(
+        np.array([2.0 + off]),
+        np.array([1.0 + off]),
+        np.array([-math.pi / 4]),
+        np.array([4.0]),
+        np.array([0.5]),
+    )
     assert opp[0, :, 0].min() < 2.0 and opp[0, :, 1].min() < 1.0  # bounding boxes overlap
     assert not rects_overlap(ego, opp)[0]
     assert rect_distances(ego, opp)[0] == pytest.approx(0.6 - 0.25, abs=1e-9)

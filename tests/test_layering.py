@@ -8,10 +8,30 @@ from pathlib import Path
 import drl_safety
 
 PKG = Path(drl_safety.__file__).parent
-LEAVES = ("geometry.py", "vehicle.py", "controllers/apf.py", "controllers/tracking.py",
-          "controllers/blend.py", "controllers/base.py", "controllers/config.py")
-LEAF_ALLOWED = {"numpy", "math", "dataclasses", "typing", "collections", "__future__",
-                "drl_safety", "enum", "functools", "itertools", "os", "numbers", "bisect"}
+LEAVES = (
+    "geometry.py",
+    "vehicle.py",
+    "controllers/apf.py",
+    "controllers/tracking.py",
+    "controllers/blend.py",
+    "controllers/base.py",
+    "controllers/config.py",
+)
+LEAF_ALLOWED = {
+    "numpy",
+    "math",
+    "dataclasses",
+    "typing",
+    "collections",
+    "__future__",
+    "drl_safety",
+    "enum",
+    "functools",
+    "itertools",
+    "os",
+    "numbers",
+    "bisect",
+}
 
 
 def _imports(path: Path) -> set[str]:
@@ -26,8 +46,9 @@ def _imports(path: Path) -> set[str]:
 
 
 def test_only_sim_imports_libsumo() -> None:
-    users = sorted(str(p.relative_to(PKG)) for p in PKG.rglob("*.py")
-                   if {"libsumo", "traci"} & _imports(p))
+    users = sorted(
+        str(p.relative_to(PKG)) for p in PKG.rglob("*.py") if {"libsumo", "traci"} & _imports(p)
+    )
     assert users == ["sim.py"]
 
 

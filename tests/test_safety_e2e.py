@@ -75,8 +75,9 @@ def test_blend_keeps_a_larger_gap_than_the_learning_part(runs) -> None:
     rec_l, tr_l = runs["learning"]
     rec_b, tr_b = runs["blend"]
     n = min(len(tr_l), len(tr_b))
-    assert np.all(tr_b["min_gap_m"].iloc[:n].to_numpy() >= tr_l["min_gap_m"].iloc[:n].to_numpy()
-                  - 1e-6)
+    assert np.all(
+        tr_b["min_gap_m"].iloc[:n].to_numpy() >= tr_l["min_gap_m"].iloc[:n].to_numpy() - 1e-6
+    )
     # the learner alone runs into the leader; the blend delays contact (or avoids it)
     assert rec_l["collision"] == 1
     assert rec_b["steps"] > rec_l["steps"]

@@ -42,8 +42,15 @@ def test_straight_road_rangefinders_exact(straight_road: Road) -> None:
     # car at (100, 1) heading +x: left edge 3.8 m away, right edge 5.8 m away
     deg = [-90.0, -30.0, -10.0, 0.0, 10.0, 45.0, 90.0]
     got = _track(straight_road, 100.0, 1.0, 0.0, deg)
-    expected = [5.8, 5.8 / math.sin(math.radians(30)), 5.8 / math.sin(math.radians(10)),
-                200.0, 3.8 / math.sin(math.radians(10)), 3.8 / math.sin(math.radians(45)), 3.8]
+    expected = [
+        5.8,
+        5.8 / math.sin(math.radians(30)),
+        5.8 / math.sin(math.radians(10)),
+        200.0,
+        3.8 / math.sin(math.radians(10)),
+        3.8 / math.sin(math.radians(45)),
+        3.8,
+    ]
     np.testing.assert_allclose(got, expected, rtol=1e-9)
 
 
@@ -106,8 +113,9 @@ def test_sensor_config_errors() -> None:
         SensorConfig(track_angles_deg=(0.0, 1.0))
     with pytest.raises(ConfigError, match="focus_deg"):
         SensorConfig(focus_deg=float("nan"))
-    np.testing.assert_allclose(np.degrees(SensorConfig(focus_deg=10).focus_angles),
-                               [8, 9, 10, 11, 12])
+    np.testing.assert_allclose(
+        np.degrees(SensorConfig(focus_deg=10).focus_angles), [8, 9, 10, 11, 12]
+    )
 
 
 def test_flatten_scales_and_size() -> None:

@@ -79,8 +79,9 @@ def risk_distance(distances: np.ndarray, cfg: AdaptiveBlendConfig) -> float:
     return float(np.where(ahead, d / cfg.ahead_weight, d).min())
 
 
-def adaptive_alpha(risk_distance_m: float, alpha_max: float, cfg: AdaptiveBlendConfig,
-                   ttc_s: float = math.inf) -> float:
+def adaptive_alpha(
+    risk_distance_m: float, alpha_max: float, cfg: AdaptiveBlendConfig, ttc_s: float = math.inf
+) -> float:
     """Learning weight for a risk distance [m] and time to collision [s] (module docstring)."""
     r_d = (cfg.d_far_m - risk_distance_m) / (cfg.d_far_m - cfg.d_near_m)
     r_t = (cfg.ttc_far_s - ttc_s) / (cfg.ttc_far_s - cfg.ttc_near_s)
@@ -88,8 +89,9 @@ def adaptive_alpha(risk_distance_m: float, alpha_max: float, cfg: AdaptiveBlendC
     return alpha_max - risk * (alpha_max - cfg.alpha_min)
 
 
-def adaptive_weights(distances: np.ndarray, base: BlendConfig, cfg: AdaptiveBlendConfig,
-                     ttc_s: float = math.inf) -> Weights:
+def adaptive_weights(
+    distances: np.ndarray, base: BlendConfig, cfg: AdaptiveBlendConfig, ttc_s: float = math.inf
+) -> Weights:
     """(alpha, beta, gamma) for the 36 sector distances [m] and a time to collision [s]: alpha
     from ``adaptive_alpha`` with alpha_max = base.alpha; the freed weight goes to beta (a share
     ``cfg.apf_share``) and gamma (the rest)."""
