@@ -71,7 +71,9 @@ def wilson_interval(successes: int, n: int, z: float = Z95) -> tuple[float, floa
     centre = p + z2 / (2 * n)
     half = z * math.sqrt(p * (1 - p) / n + z2 / (4 * n * n))
     denom = 1 + z2 / n
-    return max(0.0, (centre - half) / denom), min(1.0, (centre + half) / denom)
+    lo = 0.0 if successes == 0 else max(0.0, (centre - half) / denom)
+    hi = 1.0 if successes == n else min(1.0, (centre + half) / denom)
+    return lo, hi
 
 
 def _quantile(values: pd.Series, q: float) -> float:
@@ -192,7 +194,9 @@ def plot_collision_rates(summary: pd.DataFrame, path: Path) -> Path:
     for j, name in enumerate(controllers):
         part = summary[summary["controller"] == name].set_index("scenario").reindex(scenarios)
         rate = part["collision_rate"].to_numpy(float)
-        err = np.vstack([rate - part["collision_ci_lo"], part["collision_ci_hi"] - rate])
+        err = np.clip(
+            np.vstack([rate - part["collision_ci_lo"], part["collision_ci_hi"] - rate]), 0.0, None
+        )
         ax.bar(
             x + (j - (len(controllers) - 1) / 2) * width,
             rate,
@@ -251,7 +255,7 @@ def plot_speed_safety(pooled: pd.DataFrame, path: Path) -> Path:
             speed[i],
             rate[i],
             xerr=half[i],
-            yerr=[[rate[i] - lo[i]], [hi[i] - rate[i]]],
+            yerr=[[max(rate[i] - lo[i], 0.0)], [max(hi[i] - rate[i], 0.0)]],
             fmt="o",
             capsize=3,
             label=str(name),

@@ -32,7 +32,7 @@ SITUATIONS: tuple[tuple[str, str, str, float | None], ...] = (
     ("a", "fig6a_curve.toml", "curve, no opponent", None),
     ("b", "fig6b_opponent_ahead.toml", "one opponent ahead", 2.0),
     ("c", "fig6c_opponent_rear_left.toml", "one opponent close, rear left", 0.5),
-    ("d", "fig6d_curve_two_opponents.toml", "curve, two opponents, off centre", 1.0),
+    ("d", "fig6d_curve_two_opponents.toml", "curve, two opponents, off centre", 0.2),
 )
 COMPONENTS = ("learning", "tracking", "apf", "blend")
 LABELS = {"learning": "DDPG", "tracking": "Path tracking", "apf": "APF", "blend": "Blend"}

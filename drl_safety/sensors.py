@@ -194,6 +194,49 @@ def flatten(
     ).astype(np.float32, copy=False)
 
 
+def mirror_map(
+    keys: Sequence[str] = DDPG_KEYS,
+    track_angles_deg: Sequence[float] | None = None,
+    focus_deg: float = 0.0,
+) -> tuple[NDArray[np.intp], NDArray[np.float32]]:
+    """Index permutation and signs that mirror a :func:`flatten` vector left <-> right.
+
+    ``mirrored = flat[perm] * sign`` is the observation of the same state on the mirror-image
+    road: fans reversed, wheel pairs swapped, lateral quantities negated. Needs a fan symmetric
+    about the heading (both presets are) and focus straight ahead.
+    """
+    fan = np.asarray(
+        track_angles_deg if track_angles_deg is not None else TRACK_PRESETS["gym_torcs"],
+        dtype=float,
+    )
+    if not np.allclose(fan, -fan[::-1]) or focus_deg != 0.0:
+        raise ConfigError(
+            "mirror_map",
+            "track_angles_deg/focus_deg",
+            (tuple(fan), focus_deg),
+            "mirroring needs a fan symmetric about the heading and focus 0",
+        )
+    flip = {"speedY", "trackPos", "angle", "laneOffset", "laneHeadingError"}
+    perm: list[int] = []
+    sign: list[float] = []
+    start = 0
+    for k in keys:
+        n = len(fan) if k == "track" else OBS_LAYOUT[k][0]
+        if k in ("track", "focus"):
+            local = list(range(n - 1, -1, -1))
+        elif k == "wheelSpinVel":
+            local = [1, 0, 3, 2]  # FL <-> FR, RL <-> RR
+        elif k == "opponents":
+            # sector i (angles [-pi + i w, ...)) mirrors to sector N - 1 - i
+            local = list(range(n - 1, -1, -1))
+        else:
+            local = list(range(n))
+        perm.extend(start + i for i in local)
+        sign.extend([-1.0 if k in flip else 1.0] * n)
+        start += n
+    return np.asarray(perm, dtype=np.intp), np.asarray(sign, dtype=np.float32)
+
+
 def flat_size(keys: Sequence[str] = DDPG_KEYS) -> int:
     """Length of :func:`flatten`'s output for ``keys``."""
     return sum(OBS_LAYOUT[k][0] for k in keys)

@@ -113,6 +113,7 @@ SUMO_DDPG_DEFAULTS: dict[str, Any] = {
     "buffer_size": 200_000,
 }
 DEFAULT_STEPS = 60_000
+MIRROR_ACTION = np.array([-1.0, 1.0], np.float32)  # mirrored steering, same acceleration
 DEFAULT_EVAL_EVERY = 5_000  # SUMO env: fixed-start evaluations, the best policy is kept
 DEFAULT_EVAL_EPISODES = 3  # one from each lane of the start edge
 
@@ -130,6 +131,8 @@ class TrainingEnv:
     obs_keys: tuple[str, ...] | None
     obs_normalisation: dict[str, Any] = field(default_factory=dict)
     action_names: tuple[str, ...] | None = None
+    # (index permutation, signs) mirroring a flat observation left <-> right, where defined
+    mirror: tuple[np.ndarray, np.ndarray] | None = None
 
 
 def make_env(env_id: str, net: str, env_options: Mapping[str, Any]) -> TrainingEnv:
@@ -155,6 +158,11 @@ def make_env(env_id: str, net: str, env_options: Mapping[str, Any]) -> TrainingE
             return sensors.flatten(obs, keys)
 
         obs_dim = int(flatten(env.observation_space.sample()).shape[0])
+        scfg = env.unwrapped.sensor_cfg  # type: ignore[attr-defined]
+        try:
+            mirror = sensors.mirror_map(keys, np.degrees(scfg.track_angles), scfg.focus_deg)
+        except ConfigError:
+            mirror = None
         return TrainingEnv(
             env,
             flatten,
@@ -164,6 +172,7 @@ def make_env(env_id: str, net: str, env_options: Mapping[str, Any]) -> TrainingE
             keys,
             normalisation,
             ("steering", "acceleration"),
+            mirror,
         )
 
     env = gym.make(env_id, **env_options)
@@ -322,6 +331,7 @@ class TrainerState:
     wall_s: float = 0.0
     episode_rng: str = ""  # json of the numpy generator state drawing env reset seeds
     next_eval_step: int = 0
+    mirror: bool = False  # also store each transition's left-right mirror image
     best_eval_distance: float = -1.0  # [m] best mean distance of the fixed-start evaluation
     best_eval_step: int = -1
     save_buffer: bool = False
@@ -455,6 +465,12 @@ def train(args: argparse.Namespace) -> int:
         agent = DDPGAgent(tenv.obs_dim, tenv.action_dim, config, seed=seed)
         episode_rng = np.random.default_rng(np.random.SeedSequence(seed).spawn(3)[2])
         state = TrainerState(env_id, net, dict(env_options), seed, command=command)
+        if args.mirror is None:
+            args.mirror = tenv.mirror is not None
+        if args.mirror and tenv.mirror is None:
+            tenv.env.close()
+            raise ConfigError("--mirror", "mirror", True, "this env has no left-right mirror image")
+        state.mirror = bool(args.mirror)
         save_buffer = args.save_buffer
         out.mkdir(parents=True, exist_ok=True)
         run_info = {
@@ -464,6 +480,7 @@ def train(args: argparse.Namespace) -> int:
             "seed": seed,
             "env_options": env_options,
             "config": config.to_dict(),
+            "mirror": state.mirror,
             "obs_dim": tenv.obs_dim,
             "obs_keys": tenv.obs_keys,
             "started": datetime.now().isoformat(timespec="seconds"),
@@ -546,6 +563,15 @@ def train(args: argparse.Namespace) -> int:
                 obs, reward, terminated, truncated, info = tenv.env.step(tenv.to_env_action(action))
                 next_x = tenv.flatten(obs)
                 stats = agent.observe(x, action, float(reward), next_x, bool(terminated))
+                if state.mirror and tenv.mirror is not None:
+                    perm, sign = tenv.mirror
+                    agent.buffer.add(
+                        x[perm] * sign,
+                        action * MIRROR_ACTION,
+                        float(reward) * agent.config.reward_scale,
+                        next_x[perm] * sign,
+                        bool(terminated),
+                    )
                 x = next_x
                 ep_return += float(reward)
                 ep_len += 1
@@ -708,6 +734,14 @@ def build_parser() -> argparse.ArgumentParser:
         default=None,
         help="env steps between noise-free fixed-start evaluations (0: none; default "
         f"{DEFAULT_EVAL_EVERY} on the SUMO env, 0 otherwise)",
+    )
+    parser.add_argument(
+        "--mirror",
+        action=argparse.BooleanOptionalAction,
+        default=None,
+        help="also learn from each transition's left-right mirror image (the same physics on "
+        "the mirror-image road: removes the training track's left-turn bias); default on for "
+        "the SUMO env",
     )
     parser.add_argument(
         "--eval-episodes",

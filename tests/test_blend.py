@@ -156,8 +156,12 @@ def test_blend_config_from_dict() -> None:
 
 def test_risk_distance() -> None:
     assert risk_distance(make_obs()["opponents"], SCHEDULE) == 200.0
-    assert risk_distance(make_obs(s27=12.0, s18=30.0)["opponents"], SCHEDULE) == 12.0
-    ahead = AdaptiveBlendConfig(ahead_weight=2.0)
+    # default: the path only (within 30 deg of ahead or behind); a car alongside is no risk
+    assert risk_distance(make_obs(s27=12.0, s18=30.0)["opponents"], SCHEDULE) == 30.0
+    assert risk_distance(make_obs(s27=12.0, s0=25.0)["opponents"], SCHEDULE) == 25.0
+    everywhere = AdaptiveBlendConfig(path_only=False)
+    assert risk_distance(make_obs(s27=12.0, s18=30.0)["opponents"], everywhere) == 12.0
+    ahead = AdaptiveBlendConfig(ahead_weight=2.0, path_only=False)
     assert risk_distance(make_obs(s27=12.0, s18=20.0)["opponents"], ahead) == 10.0
     assert risk_distance(make_obs(s15=48.0)["opponents"], ahead) == 24.0  # -25 deg: ahead
     assert risk_distance(make_obs(s14=48.0)["opponents"], ahead) == 48.0  # -35 deg: not ahead
@@ -181,7 +185,7 @@ def test_adaptive_weights_far_near_midway() -> None:
     assert mid == pytest.approx((0.2, 0.5, 0.3))
     # apf_share 1/3: freed 0.4 goes 1/3 to beta and 2/3 to gamma: (0, 0.2 + 0.1333, 0.4 + 0.2667)
     skewed = adaptive_weights(
-        make_obs(s3=2.0)["opponents"],
+        make_obs(s0=2.0)["opponents"],
         BlendConfig(alpha=0.4, beta=0.2, gamma=0.4),
         AdaptiveBlendConfig(apf_share=1 / 3),
     )
@@ -206,12 +210,22 @@ def test_adaptive_weights_follow_time_to_collision() -> None:
 
 def test_adaptive_blend_acts_with_its_current_weights() -> None:
     ctrl = AdaptiveBlend(ConstantController(0.5, 1.0))
-    obs = make_obs(s27=24.0)
+    obs = make_obs(s18=24.0, s27=5.0)  # 24 m ahead (risk 0.5); the car alongside is ignored
     action = ctrl.act(obs)
     rec = ctrl.last_commands
     assert rec["weights"] == pytest.approx([0.2, 0.5, 0.3])
-    expected = blend_commands(rec["learning"], rec["apf"], rec["tracking"], (0.2, 0.5, 0.3))
+    # the schedule weights the acceleration; the steering keeps the paper's 0.4/0.3/0.3
+    expected = blend_commands(
+        rec["learning"], rec["apf"], rec["tracking"], (0.4, 0.3, 0.3), (0.2, 0.5, 0.3)
+    )
     assert action == pytest.approx(expected, abs=1e-7)
+    both = AdaptiveBlend(
+        ConstantController(0.5, 1.0), schedule=AdaptiveBlendConfig(adapt_steering=True)
+    )
+    both.act(obs)
+    rec = both.last_commands
+    expected = blend_commands(rec["learning"], rec["apf"], rec["tracking"], (0.2, 0.5, 0.3))
+    assert both.last_commands["blend"] == pytest.approx(expected, abs=1e-7)
     assert ctrl.act(make_obs()) == pytest.approx(
         Blend(ConstantController(0.5, 1.0)).act(make_obs())
     )

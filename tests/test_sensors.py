@@ -128,3 +128,25 @@ def test_flatten_scales_and_size() -> None:
     assert flat.shape == (flat_size(DDPG_KEYS),) == (33,)
     assert flat[5] == pytest.approx(1.0)  # first track ray, 200 m / 200
     assert flat[24] == pytest.approx(0.5)  # speedX 25 / 50
+
+
+def test_mirror_map_matches_the_mirror_image_state(env_factory) -> None:
+    # straight_3lane is symmetric about y = 0: a car 1 m left heading 0.1 rad left and a car
+    # 1 m right heading 0.1 rad right see mirror-image observations
+    from drl_safety.sensors import mirror_map
+
+    perm, sign = mirror_map()
+    flats = []
+    for y, psi in ((1.0, 0.1), (-1.0, -0.1)):
+        env = env_factory("straight_3lane", ego_speed=15.0, ego_lane=1, ego_lateral_offset_m=y)
+        env.reset(seed=0)
+        st = env.unwrapped.state
+        st.psi, st.vy, st.r = psi, 0.5 * np.sign(y), 0.0
+        obs, *_ = env.step(np.array([0.2 * np.sign(y), 0.0], np.float32))
+        flats.append(flatten(obs))
+        env.close()
+    left, right = flats
+    np.testing.assert_allclose(left[perm] * sign, right, atol=1e-4)
+    assert not np.allclose(left, right, atol=1e-2)  # the two states really differ
+    with pytest.raises(ConfigError, match="symmetric"):
+        mirror_map(track_angles_deg=[float(a) for a in range(0, 19)])

@@ -25,9 +25,13 @@ Risk-adaptive blend (``AdaptiveBlend``): the learning weight is scheduled on a r
 Then ``alpha = alpha_max - r (alpha_max - alpha_min)``, with alpha_max the base blend's alpha
 (Table 1: 0.4) and alpha_min default 0. The freed weight ``alpha_max - alpha`` goes to the APF
 (a share ``apf_share``, default all of it) and the tracker (the rest), so the three still sum
-to 1. With nobody near and nobody closing in it is exactly the paper's blend; as risk grows the
-learning policy (trained without traffic) is phased out in favour of the APF, whose braking the
-tracker's speed-holding would otherwise cancel.
+to 1. By default (``path_only``) only opponents within ``ahead_half_angle_deg`` of straight ahead
+or behind count, and the schedule weights the acceleration commands only (``adapt_steering``
+False): in lane traffic the APF's lateral push from a car alongside (3.2 m away) saturates
+and, given more weight, steers the ego off the road; the longitudinal APF (braking for a car
+ahead) is what the extra weight is for. With nobody near and nobody closing in it is exactly
+the paper's blend; as risk grows the learning policy (trained without traffic) is phased out
+in favour of the APF, whose braking the tracker's speed-holding would otherwise cancel.
 
 Both blends record, every step, ``last_commands`` with keys "learning", "apf", "tracking",
 "blend" ((2,) float32 each: the clipped commands) and "weights" ((3,) float64: alpha, beta,
@@ -56,27 +60,39 @@ Weights = tuple[float, float, float]
 
 
 def blend_commands(
-    learning: np.ndarray, apf: np.ndarray, tracking: np.ndarray, weights: Sequence[float]
+    learning: np.ndarray,
+    apf: np.ndarray,
+    tracking: np.ndarray,
+    weights: Sequence[float],
+    accel_weights: Sequence[float] | None = None,
 ) -> np.ndarray:
     """Eqs 11-12: weighted sum of three (2,) commands with weights (alpha, beta, gamma),
-    clipped to [-1, 1]; returns (2,) float32."""
+    clipped to [-1, 1]; returns (2,) float32. ``accel_weights``, if given, weight the
+    acceleration commands instead (the adaptive blend's longitudinal schedule)."""
     alpha, beta, gamma = weights
+    a_alpha, a_beta, a_gamma = weights if accel_weights is None else accel_weights
     # Scalar arithmetic: a handful of numpy calls on (2,) arrays costs more than the maths.
     steering = alpha * float(learning[0]) + beta * float(apf[0]) + gamma * float(tracking[0])
-    accel = alpha * float(learning[1]) + beta * float(apf[1]) + gamma * float(tracking[1])
+    accel = a_alpha * float(learning[1]) + a_beta * float(apf[1]) + a_gamma * float(tracking[1])
     return make_action(steering, accel)
 
 
 def risk_distance(distances: np.ndarray, cfg: AdaptiveBlendConfig) -> float:
     """Risk distance [m] from the 36 sector distances [m]: the minimum, with the sectors within
-    ``cfg.ahead_half_angle_deg`` of straight ahead divided by ``cfg.ahead_weight``."""
+    ``cfg.ahead_half_angle_deg`` of straight ahead divided by ``cfg.ahead_weight``; with
+    ``cfg.path_only`` only sectors within that angle of straight ahead or straight behind count
+    (the ego's path: cars alongside in the next lane are no risk to it)."""
     d = np.asarray(distances, dtype=np.float64)
     if d.shape != (N_SECTORS,):
         raise ValueError(f"opponents must have shape ({N_SECTORS},), got {d.shape}")
-    if cfg.ahead_weight == 1.0:
-        return float(d.min())
-    ahead = np.abs(SECTOR_CENTRES_RAD) <= math.radians(cfg.ahead_half_angle_deg)
-    return float(np.where(ahead, d / cfg.ahead_weight, d).min())
+    half = math.radians(cfg.ahead_half_angle_deg)
+    ahead = np.abs(SECTOR_CENTRES_RAD) <= half
+    if cfg.path_only:
+        behind = np.abs(SECTOR_CENTRES_RAD) >= math.pi - half
+        d = np.where(ahead | behind, d, np.inf)
+    if cfg.ahead_weight != 1.0:
+        d = np.where(ahead, d / cfg.ahead_weight, d)
+    return float(d.min())
 
 
 def adaptive_alpha(
@@ -208,6 +224,25 @@ class AdaptiveBlend(Blend):
         """Reset the parts and forget the last risk distance."""
         super().reset(seed)
         self._prev_risk_distance = math.inf
+
+    def act(self, obs: Mapping[str, np.ndarray]) -> np.ndarray:
+        """Blend with the scheduled weights (for the acceleration only, unless
+        ``schedule.adapt_steering``) and record them in ``last_commands``."""
+        if self.schedule.adapt_steering:
+            return super().act(obs)
+        learning = self._learning_command(obs)
+        apf = self.apf.act(obs)
+        tracking = self.tracking.act(obs)
+        weights = self.step_weights(obs)
+        action = blend_commands(learning, apf, tracking, self.nominal_weights, weights)
+        self.last_commands = {
+            "learning": learning,
+            "apf": apf,
+            "tracking": tracking,
+            "blend": action.copy(),
+            "weights": np.array(weights, dtype=np.float64),
+        }
+        return action
 
     def step_weights(self, obs: Mapping[str, np.ndarray]) -> Weights:
         """Weights scheduled on this observation's opponent distances and their closing rate."""

@@ -33,6 +33,7 @@ class _ConfigBase:
 
     #: Fields that may be ``None`` (meaning "not set").
     _OPTIONAL: ClassVar[frozenset[str]] = frozenset()
+    _FLAGS: ClassVar[frozenset[str]] = frozenset()  # boolean fields
 
     def _coerce_numbers(self) -> None:
         """Check every field is a finite number (or None where optional) and store it as float."""
@@ -40,6 +41,10 @@ class _ConfigBase:
         for field in dataclasses.fields(self):  # type: ignore[arg-type]
             value = getattr(self, field.name)
             if value is None and field.name in self._OPTIONAL:
+                continue
+            if field.name in self._FLAGS:
+                if not isinstance(value, bool):
+                    raise ConfigError(source, field.name, value, "must be true or false")
                 continue
             if not _is_number(value):
                 raise ConfigError(source, field.name, value, "must be a number")
@@ -199,10 +204,14 @@ class AdaptiveBlendConfig(_ConfigBase):
     ttc_far_s: time to collision [s] at and above which the TTC adds no risk (5 s); the TTC is
         the risk distance over its closing rate between consecutive observations.
     step_s: time between consecutive observations [s] (the env's step length, 0.1 s).
+    path_only: only opponents within ahead_half_angle_deg of straight ahead or behind count.
+    adapt_steering: schedule the steering weights too (default: acceleration only).
     apf_share: fraction of the freed weight that goes to the APF, the rest to the tracker
         (1.0: all of it, so the tracker's speed-holding cannot cancel the APF's braking; the
         split beta : gamma of the base weights is ``apf_share = beta / (beta + gamma)``).
     """
+
+    _FLAGS: ClassVar[frozenset[str]] = frozenset({"path_only", "adapt_steering"})
 
     alpha_min: float = 0.0
     d_near_m: float = 8.0
@@ -213,6 +222,8 @@ class AdaptiveBlendConfig(_ConfigBase):
     ttc_far_s: float = 5.0
     step_s: float = 0.1
     apf_share: float = 1.0
+    path_only: bool = True
+    adapt_steering: bool = False
 
     def __post_init__(self) -> None:
         """Coerce to float and validate."""
