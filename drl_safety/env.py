@@ -34,7 +34,7 @@ from drl_safety.sim import EGO_ID, Neighbours, Sim
 from drl_safety.traffic import TrafficGenerator, TrafficSpec
 from drl_safety.vehicle import VehicleModel, VehicleParams, VehicleState
 
-REWARDS = ("paper", "gym_torcs", "progress")
+REWARDS = ("paper", "gym_torcs", "gym_torcs_limit", "progress")
 REWARD_SCALE = 3.6 / 150.0  # the paper: speed [km/h] / 150 -> one-step reward in about [0, 2]
 CONTACT_CHECK_M = 1.0  # exact footprint test for pairs closer than this (parallel estimate) [m]
 
@@ -366,7 +366,7 @@ class SumoDrivingEnv(gym.Env[dict[str, NDArray[np.float32]], NDArray[np.float32]
             self._coord = coord
         gap, ttc, collided = self._interactions(st, nb, dist)
         v_axis = st.vx * math.cos(lane_err) + st.vy * math.sin(lane_err)
-        terms = self._reward_terms(st.vx, v_axis, lane_err, track_pos, first)
+        terms = self._reward_terms(st.vx, v_axis, lane_err, track_pos, first, lane.speed)
         reward = 0.0 if first else float(sum(terms.values()))
         termination = None
         if not first:
@@ -475,14 +475,27 @@ class SumoDrivingEnv(gym.Env[dict[str, NDArray[np.float32]], NDArray[np.float32]
         return float(np.min(gaps)), ttc, collided
 
     def _reward_terms(
-        self, vx: float, v_axis: float, angle: float, track_pos: float, first: bool
+        self,
+        vx: float,
+        v_axis: float,
+        angle: float,
+        track_pos: float,
+        first: bool,
+        speed_limit: float,
     ) -> dict[str, float]:
-        """Named reward terms (their sum is the reward), in the paper's scale (km/h / 150)."""
+        """Named reward terms (their sum is the reward), in the paper's scale (km/h / 150).
+
+        ``gym_torcs_limit`` is ``gym_torcs`` with the speed term capped at the lane's speed
+        limit: no reward for speeding, so a policy learns to hold the limit.
+        """
         if self.reward_name == "paper":
             return {"speed_along_axis": v_axis * REWARD_SCALE}
-        if self.reward_name == "gym_torcs":
+        if self.reward_name in ("gym_torcs", "gym_torcs_limit"):
+            along = vx * math.cos(angle)
+            if self.reward_name == "gym_torcs_limit":
+                along = min(along, speed_limit)
             return {
-                "speed_along_axis": vx * math.cos(angle) * REWARD_SCALE,
+                "speed_along_axis": along * REWARD_SCALE,
                 "lateral_speed_penalty": -abs(vx * math.sin(angle)) * REWARD_SCALE,
                 "off_centre_penalty": -abs(vx * track_pos) * REWARD_SCALE,
             }

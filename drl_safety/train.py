@@ -466,7 +466,7 @@ def train(args: argparse.Namespace) -> int:
         episode_rng = np.random.default_rng(np.random.SeedSequence(seed).spawn(3)[2])
         state = TrainerState(env_id, net, dict(env_options), seed, command=command)
         if args.mirror is None:
-            args.mirror = tenv.mirror is not None
+            args.mirror = False
         if args.mirror and tenv.mirror is None:
             tenv.env.close()
             raise ConfigError("--mirror", "mirror", True, "this env has no left-right mirror image")
@@ -740,8 +740,9 @@ def build_parser() -> argparse.ArgumentParser:
         action=argparse.BooleanOptionalAction,
         default=None,
         help="also learn from each transition's left-right mirror image (the same physics on "
-        "the mirror-image road: removes the training track's left-turn bias); default on for "
-        "the SUMO env",
+        "the mirror-image road, against the training track's left-turn bias; SUMO env with a "
+        "symmetric fan). Off by default: over two seeds it did not change how often the policy "
+        "generalised to test_circuit (README, Training)",
     )
     parser.add_argument(
         "--eval-episodes",

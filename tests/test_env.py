@@ -249,3 +249,17 @@ def test_async_vector_env_one_sumo_per_process() -> None:
         assert np.all(r > 0)
     finally:
         envs.close()
+
+
+def test_reward_variants_and_terms(env_factory) -> None:
+    # 30 m/s on a 25 m/s road, on the centre line of the middle lane, heading along it
+    for name, expected in (("paper", 30.0), ("gym_torcs", 30.0), ("gym_torcs_limit", 25.0)):
+        env = env_factory("straight_3lane", ego_speed=30.0, ego_lane=1, reward=name)
+        env.reset(seed=0)
+        _, r, _, _, info = env.step(np.array([0.0, 0.0], np.float32))
+        v = info["speed_mps"]
+        assert info["reward_terms"]["speed_along_axis"] == pytest.approx(
+            min(v, expected) * 3.6 / 150, rel=1e-3
+        )
+        assert r == pytest.approx(sum(info["reward_terms"].values()))
+        env.close()
