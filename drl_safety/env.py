@@ -251,6 +251,7 @@ class SumoDrivingEnv(gym.Env[dict[str, NDArray[np.float32]], NDArray[np.float32]
         self._distance = 0.0
         self._stall_steps = 0
         self._prev_distance = 0.0
+        self._seg_hint = -1
         lp = self.road.project(x, y)
         self._coord = self.road.route_coordinate(self.route, lp.lane, lp.s)
         self.sim.step()
@@ -323,7 +324,8 @@ class SumoDrivingEnv(gym.Env[dict[str, NDArray[np.float32]], NDArray[np.float32]
         self.neighbours = nb
         x, y, h = st.x, st.y, st.psi
         road = self.road
-        lp = road.project(x, y)
+        lp = road.project(x, y, self._seg_hint)
+        self._seg_hint = lp.segment
         lane = road.lanes[lp.lane]
         on_road = road.on_road(x, y)
         lane_err = wrap_angle(lp.heading - h)

@@ -53,6 +53,7 @@ class LanePoint:
     s: float  # distance along the lane [m]
     lateral: float  # signed offset from the lane centreline, left positive [m]
     heading: float  # lane heading at the projection [rad]
+    segment: int = -1  # index of the centreline segment (a hint for the next query)
 
 
 @dataclass(frozen=True)
@@ -174,6 +175,22 @@ class Road:
         self.seg_s = np.concatenate(seg_s)
         self.seg_heading = np.arctan2(self.seg_d[:, 1], self.seg_d[:, 0])
         self.seg_mid = self.seg_a + 0.5 * self.seg_d
+        # plain-float copies for the per-step fast path of ``project``
+        self._seg_rows = list(
+            zip(
+                self.seg_a[:, 0].tolist(),
+                self.seg_a[:, 1].tolist(),
+                self.seg_d[:, 0].tolist(),
+                self.seg_d[:, 1].tolist(),
+                self.seg_len2.tolist(),
+                self.seg_len.tolist(),
+                self.seg_lane.tolist(),
+                self.seg_s.tolist(),
+                self.seg_heading.tolist(),
+                strict=True,
+            )
+        )
+        self._lane_half = [0.5 * ln.width for ln in lanes]
         self.max_half_width = max(ln.width for ln in lanes) / 2.0
 
     def _build_area(self, net: sumolib.net.Net) -> None:
@@ -225,8 +242,26 @@ class Road:
             self._lane_cells[key] = cand
         return cand
 
-    def project(self, x: float, y: float) -> LanePoint:
-        """Nearest lane centreline to ``(x, y)``: lane, arc length, lateral offset, heading."""
+    def project(self, x: float, y: float, hint: int = -1) -> LanePoint:
+        """Nearest lane centreline to ``(x, y)``: lane, arc length, lateral offset, heading.
+
+        ``hint`` is the ``segment`` of the previous projection: when the point still lies on
+        that lane (within its half width) over one of the next few segments, that is the answer
+        (parallel lanes: no other centreline can be nearer) and no search is made.
+        """
+        if hint >= 0:
+            rows = self._seg_rows
+            lane = rows[hint][6]
+            for k in range(max(hint - 1, 0), min(hint + 3, len(rows))):
+                ax, ay, dx, dy, len2, ln, klane, s0, head = rows[k]
+                if klane != lane:
+                    continue
+                px, py = x - ax, y - ay
+                t = (px * dx + py * dy) / len2
+                if 0.0 <= t <= 1.0:
+                    lateral = (dx * py - dy * px) / ln
+                    if abs(lateral) <= self._lane_half[lane]:
+                        return LanePoint(lane, s0 + t * ln, lateral, head, k)
         cand = self._lane_candidates(x, y)
         if cand.size == 0:
             cand = np.arange(self.seg_a.shape[0])
@@ -244,7 +279,7 @@ class Road:
         lateral = (dx * py[k] - dy * px[k]) / ln  # cross(d, p) / |d|: left positive
         s = self.seg_s[seg] + float(t[k]) * ln
         return LanePoint(
-            int(self.seg_lane[seg]), float(s), float(lateral), float(self.seg_heading[seg])
+            int(self.seg_lane[seg]), float(s), float(lateral), float(self.seg_heading[seg]), seg
         )
 
     def boundary_segments(self, x: float, y: float, reach: float) -> tuple[FloatArray, FloatArray]:
