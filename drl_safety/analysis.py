@@ -229,6 +229,10 @@ def pooled_by_controller(results: pd.DataFrame) -> pd.DataFrame:
                 "gamma": group["gamma"].iloc[0],
                 "episodes": len(ok),
                 **_rate_columns("collision", ok["collision"]),
+                **_rate_columns("off_road", ok["off_road"]),
+                **_rate_columns(
+                    "failure", (ok["collision"].astype(bool) | ok["off_road"].astype(bool))
+                ),
                 "mean_speed_mps": float(speed.mean()) if speed.size else math.nan,
                 "speed_ci_half_mps": half,
             }
@@ -236,36 +240,34 @@ def pooled_by_controller(results: pd.DataFrame) -> pd.DataFrame:
     return pd.DataFrame(rows)
 
 
+RATE_PANELS = (("collision", "collision rate"), ("failure", "collision or off-road rate"))
+
+
 def plot_speed_safety(pooled: pd.DataFrame, path: Path) -> Path:
-    """Mean speed vs collision rate per controller (pooled over scenarios), with 95% CIs."""
-    fig = Figure(figsize=(6.0, 4.5))
-    ax = fig.subplots()
-    rate, lo, hi, speed, half = (
-        pooled[c].to_numpy(float)
-        for c in (
-            "collision_rate",
-            "collision_ci_lo",
-            "collision_ci_hi",
-            "mean_speed_mps",
-            "speed_ci_half_mps",
-        )
-    )
-    for i, name in enumerate(pooled["controller"]):
-        ax.errorbar(
-            speed[i],
-            rate[i],
-            xerr=half[i],
-            yerr=[[max(rate[i] - lo[i], 0.0)], [max(hi[i] - rate[i], 0.0)]],
-            fmt="o",
-            capsize=3,
-            label=str(name),
-        )
-    ax.set_xlabel("mean speed [m/s] (95% CI of the mean)")
-    ax.set_ylabel("collision rate (95% Wilson CI)")
-    ax.set_ylim(-0.02, 1.02)
-    ax.set_title("Speed-safety trade-off (all scenarios pooled)")
-    ax.legend(title="controller", fontsize="small")
-    ax.grid(alpha=0.3)
+    """Mean speed vs collision rate, and vs failure (collision or off-road) rate, per
+    controller (pooled over scenarios), with 95% CIs."""
+    fig = Figure(figsize=(11.0, 4.5))
+    axes = fig.subplots(1, 2)
+    speed = pooled["mean_speed_mps"].to_numpy(float)
+    half = pooled["speed_ci_half_mps"].to_numpy(float)
+    for ax, (key, label) in zip(axes, RATE_PANELS, strict=True):
+        rate, lo, hi = (pooled[f"{key}_{c}"].to_numpy(float) for c in ("rate", "ci_lo", "ci_hi"))
+        for i, name in enumerate(pooled["controller"]):
+            ax.errorbar(
+                speed[i],
+                rate[i],
+                xerr=half[i],
+                yerr=[[max(rate[i] - lo[i], 0.0)], [max(hi[i] - rate[i], 0.0)]],
+                fmt="o",
+                capsize=3,
+                label=str(name),
+            )
+        ax.set_xlabel("mean speed [m/s] (95% CI of the mean)")
+        ax.set_ylabel(f"{label} (95% Wilson CI)")
+        ax.set_ylim(-0.02, 1.02)
+        ax.grid(alpha=0.3)
+    axes[0].legend(title="controller", fontsize="small")
+    fig.suptitle("Speed-safety trade-off (all scenarios pooled)")
     return _save(fig, path)
 
 
@@ -330,27 +332,31 @@ def pareto_mask(collision_rate: np.ndarray, speed: np.ndarray) -> np.ndarray:
 
 
 def plot_pareto(pooled: pd.DataFrame, path: Path) -> Path:
-    """Sweep points (collision rate vs mean speed) with the Pareto front and weight labels."""
-    mask = pareto_mask(pooled["collision_rate"].to_numpy(), pooled["mean_speed_mps"].to_numpy())
-    fig = Figure(figsize=(7.0, 5.0))
-    ax = fig.subplots()
-    ax.scatter(pooled["mean_speed_mps"], pooled["collision_rate"], c="0.6", label="weights")
-    front = pooled[mask].sort_values("mean_speed_mps")
-    ax.plot(front["mean_speed_mps"], front["collision_rate"], "o-", c="C3", label="Pareto front")
+    """Sweep points against mean speed with their Pareto fronts and weight labels: collision
+    rate (left) and collision-or-off-road rate (right; weights that leave the road are not
+    safe just because they do not collide)."""
+    fig = Figure(figsize=(12.0, 5.0))
+    axes = fig.subplots(1, 2)
+    speed = pooled["mean_speed_mps"].to_numpy(float)
     weights = pooled[["alpha", "beta", "gamma"]].to_numpy(float)
-    points = pooled[["mean_speed_mps", "collision_rate"]].to_numpy(float)
-    for (alpha, beta, gamma), (x, y) in zip(weights, points, strict=True):
-        ax.annotate(
-            f"{alpha:.2f}/{beta:.2f}/{gamma:.2f}",
-            (x, y),
-            fontsize=6,
-            textcoords="offset points",
-            xytext=(3, 3),
-        )
-    ax.set_xlabel("mean speed [m/s]")
-    ax.set_ylabel("collision rate")
-    ax.set_ylim(-0.02, max(0.1, float(pooled["collision_rate"].max()) + 0.05))
-    ax.set_title("Blend weight sweep (labels: alpha/beta/gamma)")
-    ax.legend(fontsize="small")
-    ax.grid(alpha=0.3)
+    for ax, (key, label) in zip(axes, RATE_PANELS, strict=True):
+        rate = pooled[f"{key}_rate"].to_numpy(float)
+        mask = pareto_mask(rate, speed)
+        ax.scatter(speed, rate, c="0.6", label="weights")
+        order = np.argsort(speed[mask])
+        ax.plot(speed[mask][order], rate[mask][order], "o-", c="C3", label="Pareto front")
+        for (alpha, beta, gamma), x, y in zip(weights, speed, rate, strict=True):
+            ax.annotate(
+                f"{alpha:.2f}/{beta:.2f}/{gamma:.2f}",
+                (x, y),
+                fontsize=6,
+                textcoords="offset points",
+                xytext=(3, 3),
+            )
+        ax.set_xlabel("mean speed [m/s]")
+        ax.set_ylabel(label)
+        ax.set_ylim(-0.02, 1.02)
+        ax.legend(fontsize="small")
+        ax.grid(alpha=0.3)
+    fig.suptitle("Blend weight sweep (labels: alpha/beta/gamma)")
     return _save(fig, path)

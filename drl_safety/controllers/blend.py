@@ -176,7 +176,7 @@ class Blend:
         apf = self.apf.act(obs)
         tracking = self.tracking.act(obs)
         weights = self.step_weights(obs)
-        action = blend_commands(learning, apf, tracking, weights)
+        action = blend_commands(learning, apf, tracking, self._steer_weights(weights), weights)
         self.last_commands = {
             "learning": learning,
             "apf": apf,
@@ -185,6 +185,10 @@ class Blend:
             "weights": np.array(weights, dtype=np.float64),
         }
         return action
+
+    def _steer_weights(self, weights: Weights) -> Weights:
+        """Weights of the steering commands given this step's weights (the same here)."""
+        return weights
 
     def _learning_command(self, obs: Mapping[str, np.ndarray]) -> np.ndarray:
         """The learning controller's action clipped to [-1, 1] (zeros without one)."""
@@ -225,24 +229,10 @@ class AdaptiveBlend(Blend):
         super().reset(seed)
         self._prev_risk_distance = math.inf
 
-    def act(self, obs: Mapping[str, np.ndarray]) -> np.ndarray:
-        """Blend with the scheduled weights (for the acceleration only, unless
-        ``schedule.adapt_steering``) and record them in ``last_commands``."""
-        if self.schedule.adapt_steering:
-            return super().act(obs)
-        learning = self._learning_command(obs)
-        apf = self.apf.act(obs)
-        tracking = self.tracking.act(obs)
-        weights = self.step_weights(obs)
-        action = blend_commands(learning, apf, tracking, self.nominal_weights, weights)
-        self.last_commands = {
-            "learning": learning,
-            "apf": apf,
-            "tracking": tracking,
-            "blend": action.copy(),
-            "weights": np.array(weights, dtype=np.float64),
-        }
-        return action
+    def _steer_weights(self, weights: Weights) -> Weights:
+        """The paper's weights steer unless ``schedule.adapt_steering``: the schedule (recorded
+        in ``last_commands["weights"]``) then weights the acceleration only."""
+        return weights if self.schedule.adapt_steering else self.nominal_weights
 
     def step_weights(self, obs: Mapping[str, np.ndarray]) -> Weights:
         """Weights scheduled on this observation's opponent distances and their closing rate."""
