@@ -28,6 +28,7 @@ from drl_safety.geometry import FloatArray
 
 LANE_CELL_M = 8.0  # grid cell of the lane-segment index [m]
 BOUNDARY_CELL_M = 25.0  # grid cell of the boundary-segment index [m]
+HINT_EDGE_MARGIN_M = 0.3  # the projection fast path is not used this close to a lane edge [m]
 
 
 @dataclass(frozen=True, slots=True)
@@ -246,22 +247,38 @@ class Road:
         """Nearest lane centreline to ``(x, y)``: lane, arc length, lateral offset, heading.
 
         ``hint`` is the ``segment`` of the previous projection: when the point still lies on
-        that lane (within its half width) over one of the next few segments, that is the answer
-        (parallel lanes: no other centreline can be nearer) and no search is made.
+        that lane, projecting inside one of the next few segments and not within
+        ``HINT_EDGE_MARGIN_M`` of the lane's edges, that is the answer (no other centreline
+        can be nearer) and no search is made; the result is the same as without the hint.
         """
         if hint >= 0:
             rows = self._seg_rows
             lane = rows[hint][6]
-            for k in range(max(hint - 1, 0), min(hint + 3, len(rows))):
+            first = max(hint - 1, 0)
+            last = min(hint + 3, len(rows))
+            best_d2 = math.inf
+            best = None
+            for k in range(first, last):
                 ax, ay, dx, dy, len2, ln, klane, s0, head = rows[k]
                 if klane != lane:
                     continue
                 px, py = x - ax, y - ay
-                t = (px * dx + py * dy) / len2
-                if 0.0 <= t <= 1.0:
-                    lateral = (dx * py - dy * px) / ln
-                    if abs(lateral) <= self._lane_half[lane]:
-                        return LanePoint(lane, s0 + t * ln, lateral, head, k)
+                t = min(max((px * dx + py * dy) / len2, 0.0), 1.0)
+                qx, qy = px - t * dx, py - t * dy
+                d2 = qx * qx + qy * qy
+                if d2 < best_d2:
+                    best_d2, best = d2, (k, t, px, py)
+            # the nearest segment of the window, if the point projects inside it (not onto an
+            # end) and lies within the lane, is the nearest of all: the other lanes'
+            # centrelines are a lane width away. Otherwise search.
+            if best is not None and 0.0 < best[1] < 1.0:
+                k, t, px, py = best
+                ax, ay, dx, dy, len2, ln, klane, s0, head = rows[k]
+                lateral = (dx * py - dy * px) / ln
+                # away from the lane's edges: there, adjacent centrelines (offset polylines,
+                # not exactly parallel in curves) can be nearer, so search
+                if abs(lateral) <= self._lane_half[lane] - HINT_EDGE_MARGIN_M:
+                    return LanePoint(lane, s0 + t * ln, lateral, head, k)
         cand = self._lane_candidates(x, y)
         if cand.size == 0:
             cand = np.arange(self.seg_a.shape[0])
