@@ -12,7 +12,6 @@ import math
 import os
 from collections.abc import Sequence
 from dataclasses import dataclass
-from pathlib import Path
 from typing import Any, Literal, Protocol
 
 import gymnasium as gym
@@ -519,8 +518,3 @@ class SumoDrivingEnv(gym.Env[dict[str, NDArray[np.float32]], NDArray[np.float32]
     def close(self) -> None:
         self.sim.close()
         self.state = None
-
-
-def make_env(net: str | Path = "train_circuit", **kwargs: Any) -> SumoDrivingEnv:
-    """Convenience constructor: ``SumoDrivingEnv(net, **kwargs)``."""
-    return SumoDrivingEnv(net, **kwargs)

@@ -379,7 +379,3 @@ class Sim:
         if not res or not res[0]:
             return None
         return str(res[0]), float(res[1])
-
-    def pending_count(self) -> int:
-        """Vehicles added but not yet inserted (their place was taken)."""
-        return int(libsumo.simulation.getMinExpectedNumber()) - len(libsumo.vehicle.getIDList())
