@@ -1,7 +1,7 @@
 """Batch throughput with 1 and N worker processes: episodes/s and the speed-up ratio.
 
     python benchmarks/batch_scaling.py [--scenario scenarios/highway_light.toml]
-        [--controller tracking] [--episodes 16] [--workers 2]
+        [--controller tracking] [--episodes 48] [--workers 2]
 
 Each pool is warmed up first (one episode per worker, so process start-up and imports are not
 timed), then runs the same episodes (seeds 0..N-1) into a scratch CSV. Goal: 2 workers give at
@@ -42,7 +42,7 @@ def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--scenario", type=Path, default=ROOT / "scenarios" / "highway_light.toml")
     p.add_argument("--controller", default="tracking")
-    p.add_argument("--episodes", type=int, default=16)
+    p.add_argument("--episodes", type=int, default=48)
     p.add_argument("--workers", type=int, default=2)
     args = p.parse_args()
     one = throughput(args.scenario, args.controller, args.episodes, 1)
