@@ -20,7 +20,7 @@ from gymnasium import spaces
 from numpy.typing import NDArray
 
 from drl_safety.errors import ConfigError
-from drl_safety.geometry import FloatArray, rect_corners, rect_distances, rects_overlap, wrap_angle
+from drl_safety.geometry import rect_corners, rect_distances, rects_overlap, wrap_angle
 from drl_safety.nets import resolve_net
 from drl_safety.road import Road, load_road
 from drl_safety.sensors import (
@@ -298,9 +298,10 @@ class SumoDrivingEnv(gym.Env[dict[str, NDArray[np.float32]], NDArray[np.float32]
         return obs, reward, terminated, truncated, info
 
     def _simulate(self, steer: float, accel: float) -> None:
-        t = self.sim.time_s
-        for ev in self.events:
-            ev.apply(self.sim, t)
+        if self.events:
+            t = self.sim.time_s
+            for ev in self.events:
+                ev.apply(self.sim, t)
         if self._traffic_gen is not None:
             self._traffic_gen.step(self.sim, self.np_random, self.step_length)
         assert self.state is not None
@@ -336,7 +337,7 @@ class SumoDrivingEnv(gym.Env[dict[str, NDArray[np.float32]], NDArray[np.float32]
         else:
             track = np.full(self._track_angles.shape[0], -1.0)
             focus = np.full(5, -1.0)
-        sectors, dist = opponent_sectors(x, y, h, nb.xy, self._range)
+        sectors, _ = opponent_sectors(x, y, h, nb.xy, self._range)
         f32 = np.float32
         obs = {
             "angle": np.array([lane_err], f32),
@@ -365,7 +366,7 @@ class SumoDrivingEnv(gym.Env[dict[str, NDArray[np.float32]], NDArray[np.float32]
                 self._distance += delta
         if coord is not None:
             self._coord = coord
-        gap, ttc, collided = self._interactions(st, nb, dist)
+        gap, ttc, collided = self._interactions(st, nb)
         v_axis = st.vx * math.cos(lane_err) + st.vy * math.sin(lane_err)
         terms = self._reward_terms(st.vx, v_axis, lane_err, track_pos, first, lane.speed)
         reward = 0.0 if first else float(sum(terms.values()))
@@ -430,7 +431,6 @@ class SumoDrivingEnv(gym.Env[dict[str, NDArray[np.float32]], NDArray[np.float32]
         self,
         st: VehicleState,
         nb: Neighbours,
-        dist: FloatArray,
     ) -> tuple[float, float, bool]:
         """Min footprint gap [m], min time-to-collision [s], and whether the ego collided.
 
@@ -501,7 +501,7 @@ class SumoDrivingEnv(gym.Env[dict[str, NDArray[np.float32]], NDArray[np.float32]
                 "off_centre_penalty": -abs(vx * track_pos) * REWARD_SCALE,
             }
         # progress: route distance gained this step, as a speed
-        prev = getattr(self, "_prev_distance", 0.0)
+        prev = self._prev_distance
         self._prev_distance = self._distance
         return {
             "progress": 0.0 if first else (self._distance - prev) / self.step_length * REWARD_SCALE

@@ -217,10 +217,6 @@ class Sim:
         except libsumo.TraCIException:
             libsumo.vehicle.moveToXY(EGO_ID, "", -1, fx, fy, angle, keepRoute=2)
 
-    def ego_in_sim(self) -> bool:
-        """Whether the ego vehicle currently exists in SUMO."""
-        return EGO_ID in libsumo.vehicle.getIDList()
-
     def neighbours(self) -> tuple[Neighbours, tuple[float, float, float, float] | None]:
         """Vehicles within the context range of the ego, and the ego's own SUMO pose.
 
@@ -349,10 +345,6 @@ class Sim:
         """SUMO lane-change mode bitset (0 = no autonomous lane changes)."""
         libsumo.vehicle.setLaneChangeMode(veh_id, mode)
 
-    def set_speed_mode(self, veh_id: str, mode: int) -> None:
-        """SUMO speed mode bitset (31 = all checks, 0 = none)."""
-        libsumo.vehicle.setSpeedMode(veh_id, mode)
-
     def vehicle_ids(self) -> tuple[str, ...]:
         """Ids of all vehicles in the simulation (the ego included)."""
         return tuple(libsumo.vehicle.getIDList())
@@ -372,10 +364,3 @@ class Sim:
         """Edge id, lane index and lane position [m, front bumper] of a vehicle."""
         v = libsumo.vehicle
         return v.getRoadID(veh_id), v.getLaneIndex(veh_id), v.getLanePosition(veh_id)
-
-    def leader(self, veh_id: str, dist: float = 200.0) -> tuple[str, float] | None:
-        """The vehicle ahead on the same lane within ``dist`` [m]: (id, gap [m]) or None."""
-        res = libsumo.vehicle.getLeader(veh_id, dist)
-        if not res or not res[0]:
-            return None
-        return str(res[0]), float(res[1])
