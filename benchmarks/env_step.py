@@ -1,8 +1,12 @@
-"""Env steps/s on the empty road and in highway traffic, against SUMO's own step.
+"""Env steps/s against SUMO's own step of the same traffic, and where an env step's time goes.
 
-For each case the same process times, alternately, R rounds of N ``env.step`` calls and N bare
-``simulationStep`` calls on the same traffic (the limit of the ratio is 1.0: SUMO's own step),
-and prints medians. Then a cProfile breakdown of where an env step's time goes.
+For each case one process times, alternately, R rounds of N ``env.step`` calls (our ego, a
+lane-keeping policy) and N bare SUMO steps of the same traffic with the ego handed to SUMO's
+own driver (the limit of the ratio is 1.0: SUMO's own step). Both rounds keep the same
+vehicles: on the closed loop ``train_circuit`` a fixed count circulates; on the open
+``highway`` both rounds run the traffic generator's inflow. The script asserts that the
+vehicle counts of the two rounds match before it prints a ratio. It prints medians, then a
+cProfile breakdown of an env step with 50 cars on the loop.
 
     python benchmarks/env_step.py [--steps 500] [--rounds 5]
 """
@@ -20,97 +24,140 @@ import numpy as np
 from drl_safety.env.driving_env import SumoDrivingEnv
 from drl_safety.world.traffic import TrafficSpec
 
+#: (label, net, vehicle count on the loop or requested density on the highway [veh/km/lane])
+CASES = (
+    ("empty", "train_circuit", None),
+    ("loop 50", "train_circuit", 50),
+    ("loop 200", "train_circuit", 200),
+    ("highway 50 inflow", "highway", 50),
+)
+WARMUP = 300
+# the highway's inflow inserts when the entry is free, so the counts may differ a little
+COUNT_TOLERANCE = 0.05
+
 CATEGORIES = {
     "simulation_step": "SUMO simulationStep",
-    "vehicle_moveToXY": "SUMO moveToXY (ego placement)",
+    "simulationStep": "SUMO simulationStep",
+    "moveTo": "SUMO ego placement (moveTo/moveToXY)",
+    "setSpeed": "SUMO ego placement (moveTo/moveToXY)",
     "getContextSubscriptionResults": "SUMO subscription read",
+    "getLeader": "SUMO safe speed (getLeader, getFollowSpeed)",
+    "getFollowSpeed": "SUMO safe speed (getLeader, getFollowSpeed)",
+    "getSpeed": "SUMO safe speed (getLeader, getFollowSpeed)",
+    "getDecel": "SUMO safe speed (getLeader, getFollowSpeed)",
+    "getCollidingVehiclesIDList": "SUMO collision list",
     "neighbours": "neighbour arrays (sim.py)",
+    "lane_details": "neighbours observation (road coordinates)",
+    "_neighbours_obs": "neighbours observation (road coordinates)",
+    "_road_coords": "neighbours observation (road coordinates)",
+    "_route_gaps": "neighbours observation (road coordinates)",
     "project": "lane projection (road.py)",
     "ray_cast": "rangefinders (geometry.ray_cast)",
+    "rangefinders": "rangefinders (geometry.ray_cast)",
     "boundary_segments": "rangefinders (candidate lookup)",
     "contains_xy": "on-road test (shapely)",
+    "on_road": "on-road test (shapely)",
     "opponent_sectors": "opponent sectors",
     "_interactions": "gaps, TTC, footprint collision",
     "rect_": "gaps, TTC, footprint collision",
-    "_point_segment_dist": "gaps, TTC, footprint collision",
-    "step": "ego dynamics / env bookkeeping",
+    "vehicle.py": "ego dynamics (vehicle.py)",
+    "_observe": "observation dict",
+    "_info": "info dict",
 }
 
 
-def make(case: str, ego_driver: str = "python") -> SumoDrivingEnv:
+def make(net: str, n: int | None, ego_driver: str = "python") -> SumoDrivingEnv:
     kw = {"ego_speed": 20.0, "ego_lane": 1, "max_steps": 10**7, "ego_driver": ego_driver}
-    if case == "empty":
-        return SumoDrivingEnv("train_circuit", **kw)
-    n = int(case)
-    probe = SumoDrivingEnv("highway", **kw)
-    lane_km = (
-        sum(
-            len(probe.road.edge_lanes[e]) * probe.road.net.getEdge(e).getLength()
-            for e in probe.route.edges
+    if n is None:
+        return SumoDrivingEnv(net, **kw)
+    if net == "highway":  # the density that puts n cars on the route, kept by the inflow
+        probe = SumoDrivingEnv(net, **kw)
+        edges = probe.route.edges
+        lane_km = (
+            sum(len(probe.road.edge_lanes[e]) * probe.road.net.getEdge(e).getLength() for e in edges)
+            / 1000.0
         )
-        / 1000.0
-    )
-    return SumoDrivingEnv("highway", traffic=TrafficSpec(density_veh_per_km_lane=n / lane_km), **kw)
+        return SumoDrivingEnv(net, traffic=TrafficSpec(density_veh_per_km_lane=n / lane_km), **kw)
+    return SumoDrivingEnv(net, traffic=TrafficSpec(count=n), **kw)
 
 
 def policy(obs: dict[str, np.ndarray]) -> np.ndarray:
-    """A simple lane keeper so the ego stays on the road for the whole run."""
+    """A lane keeper that brakes for the car ahead in its lane, so no episode ends."""
     steer = 2.0 * float(obs["laneHeadingError"][0]) - 0.3 * float(obs["laneOffset"][0])
-    acc = 0.5 if obs["speedX"][0] < 22.0 else 0.0
+    v = float(obs["speedX"][0])
+    nb = obs["neighbours"]
+    ahead = (nb[:, 0] > 0) & (nb[:, 1] > 0) & (np.abs(nb[:, 2] - obs["laneOffset"][0]) < 2.0)
+    gap = float(np.min(nb[ahead, 1] - 0.5 * nb[ahead, 5])) - 2.3 if ahead.any() else np.inf
+    if gap < 1.5 * v + 5.0:
+        acc = -1.0
+    else:
+        acc = 0.5 if v < 22.0 else 0.0
     return np.array([steer, acc], np.float32)
 
 
-def _env_round(case: str, steps: int, warmup: int) -> tuple[float, int]:
-    env = make(case)
+def _env_round(net: str, n: int | None, steps: int) -> tuple[float, int]:
+    env = make(net, n)
     obs, _ = env.reset(seed=0)
-    for _ in range(warmup):  # traffic inserted, caches filled
+    for _ in range(WARMUP):  # traffic inserted, caches filled
         obs, *_ = env.step(policy(obs))
     t0 = time.perf_counter()
     for _ in range(steps):
         obs, _, term, trunc, _ = env.step(policy(obs))
         if term or trunc:
-            raise SystemExit(f"episode ended during the benchmark ({case})")
+            raise SystemExit(f"episode ended during the benchmark ({net}, {n})")
     dt = (time.perf_counter() - t0) / steps
-    n = len(env.sim.vehicle_ids()) - 1
+    count = len(env.sim.vehicle_ids()) - 1
     env.close()
-    return dt, n
+    return dt, count
 
 
-def _sumo_round(case: str, steps: int, warmup: int) -> float:
-    """The same traffic with the ego handed to SUMO, stepped with bare simulationStep."""
-    env = make(case, ego_driver="sumo")
+def _sumo_round(net: str, n: int | None, steps: int) -> tuple[float, int]:
+    """The same traffic (the inflow too) with the ego handed to SUMO, bare SUMO steps."""
+    env = make(net, n, ego_driver="sumo")
     env.reset(seed=0)
-    for _ in range(warmup):
-        env.sim.step()
+    sim, gen, rng, dt_s = env.sim, env._traffic_gen, env.np_random, env.config.step_length
+    for _ in range(WARMUP):
+        if gen is not None:
+            gen.step(sim, rng, dt_s)
+        sim.step()
     t0 = time.perf_counter()
     for _ in range(steps):
-        env.sim.step()
+        if gen is not None:
+            gen.step(sim, rng, dt_s)  # a few float operations a step; an add now and then
+        sim.step()
     dt = (time.perf_counter() - t0) / steps
+    count = len(sim.vehicle_ids()) - 1
     env.close()
-    return dt
+    return dt, count
 
 
-def time_case(case: str, steps: int, rounds: int, warmup: int = 300) -> dict[str, float]:
-    env_t, sim_t, counts = [], [], []
+def time_case(net: str, n: int | None, steps: int, rounds: int) -> dict[str, float]:
+    env_t, sim_t, env_n, sim_n = [], [], [], []
     for _ in range(rounds):  # alternate, so drift of the machine's speed hits both
-        dt, n = _env_round(case, steps, warmup)
+        dt, c = _env_round(net, n, steps)
         env_t.append(dt)
-        counts.append(n)
-        sim_t.append(_sumo_round(case, steps, warmup))
+        env_n.append(c)
+        dt, c = _sumo_round(net, n, steps)
+        sim_t.append(dt)
+        sim_n.append(c)
+    ne, ns = statistics.median(env_n), statistics.median(sim_n)
+    if abs(ne - ns) > COUNT_TOLERANCE * max(ne, ns, 1):
+        raise SystemExit(f"unequal traffic ({net}, {n}): env {env_n} vs SUMO {sim_n} opponents")
     ratios = [e / s for e, s in zip(env_t, sim_t, strict=True)]
     return {
         "env_us": statistics.median(env_t) * 1e6,
         "sim_us": statistics.median(sim_t) * 1e6,
         "steps_per_s": 1.0 / statistics.median(env_t),
         "ratio": statistics.median(ratios),
-        "opponents": statistics.median(counts),
+        "env_n": ne,
+        "sim_n": ns,
     }
 
 
-def profile(case: str, steps: int) -> None:
-    env = make(case)
+def profile(net: str, n: int | None, steps: int) -> None:
+    env = make(net, n)
     obs, _ = env.reset(seed=0)
-    for _ in range(300):
+    for _ in range(WARMUP):
         obs, *_ = env.step(policy(obs))
     pr = cProfile.Profile()
     pr.enable()
@@ -123,31 +170,34 @@ def profile(case: str, steps: int) -> None:
     stats = pstats.Stats(pr).stats  # type: ignore[attr-defined]
     total = sum(v[2] for v in stats.values())
     buckets: dict[str, float] = {}
-    for (_, _, name), v in stats.items():
-        cat = next((c for k, c in CATEGORIES.items() if k in name), "other Python")
+    for (path, _, name), v in stats.items():
+        where = name if not path.endswith("vehicle.py") else "vehicle.py"
+        cat = next((c for k, c in CATEGORIES.items() if k in where), "other Python")
         buckets[cat] = buckets.get(cat, 0.0) + v[2]
-    print(f"\nwhere the time goes ({case}, cProfile, {wall / steps * 1e6:.0f} us/step profiled):")
+    print(f"\nwhere the time goes ({net}, {n} cars, cProfile, {wall / steps * 1e6:.0f} us/step):")
     for cat, t in sorted(buckets.items(), key=lambda kv: -kv[1]):
-        print(f"  {cat:40s} {100 * t / total:5.1f} %")
+        print(f"  {cat:44s} {100 * t / total:5.1f} %")
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--steps", type=int, default=500)
     ap.add_argument("--rounds", type=int, default=5)
+    ap.add_argument("--no-profile", action="store_true")
     args = ap.parse_args()
     print(
         f"{'case':>18s} {'opponents':>9s} {'env us':>8s} {'sumo us':>8s} {'steps/s':>8s} "
         f"{'env/sumo':>8s}"
     )
-    for case in ("empty", "50", "200"):
-        r = time_case(case, args.steps, args.rounds)
-        label = "train_circuit" if case == "empty" else f"highway {case}"
+    for label, net, n in CASES:
+        r = time_case(net, n, args.steps, args.rounds)
         print(
-            f"{label:>18s} {r['opponents']:9.0f} {r['env_us']:8.0f} {r['sim_us']:8.0f} "
-            f"{r['steps_per_s']:8.0f} {r['ratio']:8.2f}"
+            f"{label:>18s} {r['env_n']:4.0f}/{r['sim_n']:<4.0f} {r['env_us']:8.0f} "
+            f"{r['sim_us']:8.0f} {r['steps_per_s']:8.0f} {r['ratio']:8.2f}",
+            flush=True,
         )
-    profile("50", args.steps)
+    if not args.no_profile:
+        profile("train_circuit", 50, args.steps)
 
 
 if __name__ == "__main__":

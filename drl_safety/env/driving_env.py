@@ -31,6 +31,7 @@ from numpy.typing import NDArray
 
 from drl_safety.env.attribution import HISTORY_S, Attribution, RelState, classify
 from drl_safety.env.config import REWARDS, EnvConfig
+from drl_safety.env.placement import EgoPlacer
 from drl_safety.env.sensors import (
     N_NEIGHBOURS,
     NEIGHBOUR_RANGE_M,
@@ -176,6 +177,8 @@ class SumoDrivingEnv(gym.Env[Obs, NDArray[np.float32]]):
             float(np.sum(np.hypot(*np.diff(shp, axis=0).T))) / ln.length if ln.length > 0 else 1.0
             for ln, shp in zip(self.road.lanes, self.road.lane_shapes, strict=True)
         ]
+        self._lane_point: LanePoint | None = None  # _simulate's projection of the new pose
+        self.placer = EgoPlacer(self.road, self.route, self.params.length, self._lane_scale)
         self._arc_maps: dict[int, tuple[NDArray[np.float64], NDArray[np.float64], float]] = {}
         self._proj_rel_heading = 0.0
         # per Road lane: centre from its carriageway's right edge [m]; route coordinate of its
@@ -249,6 +252,7 @@ class SumoDrivingEnv(gym.Env[Obs, NDArray[np.float32]]):
         self._distance = 0.0
         self._stall_steps = 0
         self._seg_hint = -1
+        self._lane_point = None
         self._history.clear()
         assert self.state is not None
         lp = self.road.project(self.state.x, self.state.y)
@@ -360,8 +364,11 @@ class SumoDrivingEnv(gym.Env[Obs, NDArray[np.float32]]):
             self._traffic_gen.step(self.sim, self.np_random, cfg.step_length)
         assert self.state is not None
         if cfg.ego_driver == "python":
-            self.model.step(self.state, steer, accel, cfg.step_length)
-            self.sim.place_ego(self.state.x, self.state.y, self.state.psi)
+            st = self.state
+            self.model.step(st, steer, accel, cfg.step_length)
+            # the new pose's projection: where SUMO gets the ego, and _measure's lane point
+            self._lane_point = lp = self.road.project(st.x, st.y, self._seg_hint)
+            self.placer.place(self.sim, st, lp)
         self.sim.step()
         self._steps += 1
 
@@ -377,7 +384,10 @@ class SumoDrivingEnv(gym.Env[Obs, NDArray[np.float32]]):
         if self.config.ego_driver == "sumo" and ego_pose is not None:
             self._follow_sumo(st, *ego_pose)
         self.neighbours = nb
-        lp = self.road.project(st.x, st.y, self._seg_hint)
+        lp = self._lane_point
+        if lp is None or self.config.ego_driver != "python":
+            lp = self.road.project(st.x, st.y, self._seg_hint)
+        self._lane_point = None
         self._seg_hint = lp.segment
         lane = self.road.lanes[lp.lane]
         lane_err = wrap_angle(lp.heading - st.psi)

@@ -124,6 +124,7 @@ class Sim:
         self.context_range_m = float(context_range_m)
         self._vtype_decel: dict[str, tuple[float, float]] = {}  # vType -> (decel, emergency)
         self._decel_override: dict[str, tuple[float, float]] = {}  # vehicle -> set_decel's
+        self._ego_speed_set = False  # place_ego_on_lane holds the ego's speed
 
     # ----------------------------------------------------------------------------- lifecycle
     def start(
@@ -236,6 +237,7 @@ class Sim:
             departSpeed=f"{max(speed, 0.0):.6f}",
         )
         self.ego_length = length
+        self._ego_speed_set = False
         if not sumo_driven:
             libsumo.vehicle.setSpeedMode(EGO_ID, 0)
             libsumo.vehicle.setLaneChangeMode(EGO_ID, 0)
@@ -247,8 +249,9 @@ class Sim:
     def place_ego(self, x: float, y: float, heading: float) -> None:
         """Put the ego's footprint centre at ``(x, y)`` with ``heading``; applied at the next step.
 
-        keepRoute=2 (free placement, mapped to the nearest lane): keepRoute=1 costs ~30x on long
-        looping routes. SUMO derives the ego's speed from the distance moved in the step.
+        Free placement (``moveToXY``, keepRoute=2: mapped to the nearest lane with its lateral
+        offset; keepRoute=1 costs ~30x on long looping routes). SUMO derives the ego's speed
+        from the distance moved in the step (unless :meth:`place_ego_on_lane` set one).
         """
         half = 0.5 * self.ego_length
         fx = x + half * math.cos(heading)
@@ -261,6 +264,35 @@ class Sim:
             )
         except libsumo.TraCIException:
             libsumo.vehicle.moveToXY(EGO_ID, "", -1, fx, fy, angle, keepRoute=2)
+
+    def place_ego_on_lane(self, lane_id: str, front_pos: float, speed: float) -> bool:
+        """Put the ego on lane ``lane_id`` (its centre) with its front bumper at ``front_pos``
+        [m, SUMO lane position] at the END of the next step, moving at ``speed`` [m/s].
+
+        ``moveTo`` inserts the ego at once, ``speed * step_length`` behind ``front_pos``, and
+        ``setSpeed`` (speed mode 0: applied exactly) carries it there in the step, so SUMO's
+        traffic plans the step with the ego on that lane, at its position and speed at the
+        step's start: it is a leader for the cars behind it on the lane and a neighbour for
+        lane changers. False (nothing changed) where the start lies before the lane's start or
+        the lane is not on the ego's SUMO route; the caller then uses :meth:`place_ego`.
+        """
+        start = front_pos - speed * self.step_length
+        if start < 0.0:
+            return False
+        v = libsumo.vehicle
+        try:
+            v.moveTo(EGO_ID, lane_id, start)
+        except libsumo.TraCIException:
+            return False
+        v.setSpeed(EGO_ID, speed)
+        self._ego_speed_set = True
+        return True
+
+    def release_ego_speed(self) -> None:
+        """Undo :meth:`place_ego_on_lane`'s speed, so ``moveToXY`` derives it again."""
+        if self._ego_speed_set:
+            libsumo.vehicle.setSpeed(EGO_ID, -1.0)
+            self._ego_speed_set = False
 
     def neighbours(self) -> tuple[Neighbours, tuple[float, float, float, float] | None]:
         """Vehicles within the context range of the ego, and the ego's own SUMO pose.

@@ -65,6 +65,14 @@ def cases() -> dict[str, dict[str, Any]]:
             reward="gym_torcs",
             ego_driver="sumo",
         ),
+        "circuit_empty_gym_torcs": dict(  # the default training env: no traffic
+            net_file="train_circuit",
+            random_start=True,
+            ego_speed=5.0,
+            ego_speed_max=20.0,
+            reward="gym_torcs",
+            max_steps=150,
+        ),
         "circuit_sumo_progress": dict(
             net_file="train_circuit",
             ego_speed=15.0,
