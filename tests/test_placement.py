@@ -17,7 +17,7 @@ def _hold_lane(obs: dict[str, np.ndarray], offset: float, accel: float) -> np.nd
 @pytest.mark.parametrize("offset", [0.0, 0.9])
 def test_a_faster_follower_in_the_egos_lane_brakes_for_it(env_factory, offset: float) -> None:
     """A SUMO car 80 m behind the ego in its lane at 30 m/s (no lane changes allowed) gets the
-    ego as its leader once within SUMO's look-ahead and slows to the ego's speed, without a collision; also with the ego
+    ego as its leader from its insertion on and slows to the ego's speed, without a collision; also with the ego
     0.9 m off its lane centre (its footprint still inside the lane)."""
     env = env_factory(
         "highway", ego_speed=15.0, ego_lane=1, ego_start_pos_m=200.0, ego_lateral_offset_m=offset
@@ -30,15 +30,14 @@ def test_a_faster_follower_in_the_egos_lane_brakes_for_it(env_factory, offset: f
     for _ in range(200):
         obs, _, term, _, info = env.step(_hold_lane(obs, offset, 0.05))
         assert not term, info["termination"]
-        if "f" not in env.sim.vehicle_ids():  # SUMO inserts it at the first step
+        if "f" not in env.sim.vehicle_ids():  # SUMO inserts it when its insertion gap is free
             continue
         leader = libsumo.vehicle.getLeader("f", 200.0)
         leaders.append(leader[0] if leader else "")
         speeds.append(libsumo.vehicle.getSpeed("f"))
         assert abs(info["lane_offset_m"] - offset) < 0.3
     assert env.placer.on_lane_steps == 200 and env.placer.free_steps == 0
-    # SUMO reports a leader only within its look-ahead, reached after the first ~2 s
-    assert len(leaders) >= 199 and leaders[30:].count("ego") == len(leaders) - 30
+    assert len(leaders) >= 150 and leaders.count("ego") == len(leaders)
     assert max(speeds) > 29.0 and speeds[-1] < 30.0 - 8.0  # it braked
     assert abs(speeds[-1] - info["speed_mps"]) < 1.0  # and follows at the ego's speed
     _, gap = libsumo.vehicle.getLeader("f", 200.0)
