@@ -1,10 +1,22 @@
-"""The refactored env reproduces, exactly, trajectories recorded before the refactoring.
+"""The env reproduces, exactly, trajectories recorded before its step was made lean.
 
-``tests/data/env_trajectories.npz`` was written by ``tests/data/record_env_trajectories.py`` on
-the env as it was before the step template and EnvConfig (commit c80f80b): four cases (highway
-and circuits with traffic, every reward, both ego drivers, episode ends and resets) of 300
-steps each. Observations, rewards, flags, info numbers and reward terms must match bit for bit
-(tolerance: exact; NaN marks a reward term a reward does not have).
+``tests/data/env_trajectories.npz`` is written by ``tests/data/record_env_trajectories.py``:
+six cases (highway and circuits with traffic, the empty training circuit, every reward, both
+ego drivers, episode ends and resets) of 300 steps each. Observations (the flat DDPG keys and,
+as ``shield_obs``, ``sumoSafeSpeed`` and the ``neighbours`` rows), rewards, flags, info numbers
+and reward terms must match bit for bit (tolerance: exact; NaN marks a reward term a reward
+does not have).
+
+History of the recording (issue 12): the empty-road case and the SUMO-driven cases were
+recorded on the env before issue 12's changes and still match exactly. The three cases with
+our ego in traffic (``highway_paper``, ``circuit_progress``, ``circuit_gym_torcs_limit``) were
+re-recorded once, deliberately, when the ego's placement in SUMO changed from ``moveToXY`` to
+``moveTo`` on its projected lane with ``setSpeed`` (drl_safety.env.placement): SUMO's traffic
+then reacts to the ego at a slightly different position and speed (its lane centre, the
+speed set instead of derived from the distance), so opponent positions drift apart after 4 to
+169 steps (first in the opponent sectors, by 0.2 mm to 2 mm), and nothing in the ego's own
+state differs before. Every later speed-up (preallocated arrays, vectorised sensors and
+neighbours) is checked against that recording, exactly.
 """
 
 from __future__ import annotations

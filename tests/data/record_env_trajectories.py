@@ -7,7 +7,8 @@ Run on the code to be preserved; it writes ``tests/data/env_trajectories.npz``:
 Each case drives a seeded, noisy lane keeper for ``STEPS`` steps (resetting with the next seed
 when an episode ends) and stores per step the flat observation (float32), the reward, the
 terminated/truncated flags, every numeric info value, the reward terms and the termination and
-truncation reasons (as indices into ``REASONS``).
+truncation reasons (as indices into ``REASONS``), and (``shield_obs``) the observation keys the
+flat vector leaves out: ``sumoSafeSpeed`` and the ``neighbours`` rows.
 """
 
 from __future__ import annotations
@@ -93,6 +94,13 @@ def flat_obs(obs: dict[str, np.ndarray]) -> np.ndarray:
     return np.concatenate([np.asarray(obs[k], np.float32).ravel() for k in OBS_KEYS])
 
 
+def shield_obs(obs: dict[str, np.ndarray]) -> np.ndarray:
+    """The keys the flat DDPG vector leaves out: sumoSafeSpeed and the neighbours rows."""
+    return np.concatenate([obs["sumoSafeSpeed"].ravel(), obs["neighbours"].ravel()]).astype(
+        np.float32
+    )
+
+
 def info_row(info: dict[str, Any]) -> list[float]:
     return [float(info[k]) for k in INFO_KEYS]
 
@@ -103,12 +111,15 @@ def record(make_env: Any, kwargs: dict[str, Any], steps: int = STEPS) -> dict[st
     rng = np.random.default_rng(123)
     seed = 0
     obs, info = env.reset(seed=seed)
-    out: dict[str, list[Any]] = {k: [] for k in ("obs", "reward", "flags", "info", "terms")}
+    out: dict[str, list[Any]] = {
+        k: [] for k in ("obs", "shield_obs", "reward", "flags", "info", "terms")
+    }
     out |= {"reasons": [], "reset_obs": [flat_obs(obs)], "reset_info": [info_row(info)]}
     try:
         for _ in range(steps):
             obs, reward, term, trunc, info = env.step(policy(obs, rng))
             out["obs"].append(flat_obs(obs))
+            out["shield_obs"].append(shield_obs(obs))
             out["reward"].append(reward)
             out["flags"].append((term, trunc))
             out["info"].append(info_row(info))
@@ -126,6 +137,7 @@ def record(make_env: Any, kwargs: dict[str, Any], steps: int = STEPS) -> dict[st
         env.close()
     return {
         "obs": np.array(out["obs"], np.float32),
+        "shield_obs": np.array(out["shield_obs"], np.float32),
         "reward": np.array(out["reward"], np.float64),
         "flags": np.array(out["flags"], np.bool_),
         "info": np.array(out["info"], np.float64),
