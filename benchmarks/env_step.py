@@ -6,7 +6,9 @@ own driver (the limit of the ratio is 1.0: SUMO's own step). Both rounds keep th
 vehicles: on the closed loop ``train_circuit`` a fixed count circulates; on the open
 ``highway`` both rounds run the traffic generator's inflow. The script asserts that the
 vehicle counts of the two rounds match before it prints a ratio. It prints medians, then a
-cProfile breakdown of an env step with 50 cars on the loop.
+cProfile breakdown of an env step with 50 cars on the loop. Times are wall clock and, as the
+steadier figure on a shared machine, the thread's CPU time; only ``env.step`` is timed, not
+the benchmark's policy.
 
     python benchmarks/env_step.py [--steps 500] [--rounds 5]
 """
@@ -95,23 +97,27 @@ def policy(obs: dict[str, np.ndarray]) -> np.ndarray:
     return np.array([steer, acc], np.float32)
 
 
-def _env_round(net: str, n: int | None, steps: int) -> tuple[float, int]:
+def _env_round(net: str, n: int | None, steps: int) -> tuple[float, float, int]:
     env = make(net, n)
     obs, _ = env.reset(seed=0)
     for _ in range(WARMUP):  # traffic inserted, caches filled
         obs, *_ = env.step(policy(obs))
-    t0 = time.perf_counter()
+    wall = cpu = 0.0
+    clock, cpu_clock = time.perf_counter, time.thread_time
     for _ in range(steps):
-        obs, _, term, trunc, _ = env.step(policy(obs))
+        action = policy(obs)  # not timed: only env.step is
+        t0, c0 = clock(), cpu_clock()
+        obs, _, term, trunc, _ = env.step(action)
+        wall += clock() - t0
+        cpu += cpu_clock() - c0
         if term or trunc:
             raise SystemExit(f"episode ended during the benchmark ({net}, {n})")
-    dt = (time.perf_counter() - t0) / steps
     count = len(env.sim.vehicle_ids()) - 1
     env.close()
-    return dt, count
+    return wall / steps, cpu / steps, count
 
 
-def _sumo_round(net: str, n: int | None, steps: int) -> tuple[float, int]:
+def _sumo_round(net: str, n: int | None, steps: int) -> tuple[float, float, int]:
     """The same traffic (the inflow too) with the ego handed to SUMO, bare SUMO steps."""
     env = make(net, n, ego_driver="sumo")
     env.reset(seed=0)
@@ -120,35 +126,42 @@ def _sumo_round(net: str, n: int | None, steps: int) -> tuple[float, int]:
         if gen is not None:
             gen.step(sim, rng, dt_s)
         sim.step()
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.thread_time()
     for _ in range(steps):
         if gen is not None:
             gen.step(sim, rng, dt_s)  # a few float operations a step; an add now and then
         sim.step()
-    dt = (time.perf_counter() - t0) / steps
+    wall = (time.perf_counter() - t0) / steps
+    cpu = (time.thread_time() - c0) / steps
     count = len(sim.vehicle_ids()) - 1
     env.close()
-    return dt, count
+    return wall, cpu, count
 
 
 def time_case(net: str, n: int | None, steps: int, rounds: int) -> dict[str, float]:
-    env_t, sim_t, env_n, sim_n = [], [], [], []
+    """Medians over alternating rounds: wall and CPU time per step, env/SUMO ratios."""
+    env_t: list[tuple[float, float]] = []
+    sim_t: list[tuple[float, float]] = []
+    env_n, sim_n = [], []
     for _ in range(rounds):  # alternate, so drift of the machine's speed hits both
-        dt, c = _env_round(net, n, steps)
-        env_t.append(dt)
+        wall, cpu, c = _env_round(net, n, steps)
+        env_t.append((wall, cpu))
         env_n.append(c)
-        dt, c = _sumo_round(net, n, steps)
-        sim_t.append(dt)
+        wall, cpu, c = _sumo_round(net, n, steps)
+        sim_t.append((wall, cpu))
         sim_n.append(c)
     ne, ns = statistics.median(env_n), statistics.median(sim_n)
     if abs(ne - ns) > COUNT_TOLERANCE * max(ne, ns, 1):
         raise SystemExit(f"unequal traffic ({net}, {n}): env {env_n} vs SUMO {sim_n} opponents")
-    ratios = [e / s for e, s in zip(env_t, sim_t, strict=True)]
+    med = statistics.median
     return {
-        "env_us": statistics.median(env_t) * 1e6,
-        "sim_us": statistics.median(sim_t) * 1e6,
-        "steps_per_s": 1.0 / statistics.median(env_t),
-        "ratio": statistics.median(ratios),
+        "env_us": med(e[0] for e in env_t) * 1e6,
+        "sim_us": med(s[0] for s in sim_t) * 1e6,
+        "steps_per_s": 1.0 / med(e[0] for e in env_t),
+        "ratio": med(e[0] / s[0] for e, s in zip(env_t, sim_t, strict=True)),
+        "env_cpu_us": med(e[1] for e in env_t) * 1e6,
+        "sim_cpu_us": med(s[1] for s in sim_t) * 1e6,
+        "cpu_ratio": med(e[1] / s[1] for e, s in zip(env_t, sim_t, strict=True)),
         "env_n": ne,
         "sim_n": ns,
     }
@@ -183,17 +196,22 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--steps", type=int, default=500)
     ap.add_argument("--rounds", type=int, default=5)
+    ap.add_argument("--cases", default=",".join(c[0] for c in CASES), help="comma-separated")
     ap.add_argument("--no-profile", action="store_true")
     args = ap.parse_args()
+    wanted = args.cases.split(",")
     print(
-        f"{'case':>18s} {'opponents':>9s} {'env us':>8s} {'sumo us':>8s} {'steps/s':>8s} "
-        f"{'env/sumo':>8s}"
+        f"{'case':>18s} {'opponents':>9s} {'env us':>7s} {'sumo us':>7s} {'steps/s':>7s} "
+        f"{'env/sumo':>8s} | {'env cpu':>7s} {'sumo cpu':>8s} {'cpu ratio':>9s}"
     )
     for label, net, n in CASES:
+        if label not in wanted:
+            continue
         r = time_case(net, n, args.steps, args.rounds)
         print(
-            f"{label:>18s} {r['env_n']:4.0f}/{r['sim_n']:<4.0f} {r['env_us']:8.0f} "
-            f"{r['sim_us']:8.0f} {r['steps_per_s']:8.0f} {r['ratio']:8.2f}",
+            f"{label:>18s} {r['env_n']:4.0f}/{r['sim_n']:<4.0f} {r['env_us']:7.0f} "
+            f"{r['sim_us']:7.0f} {r['steps_per_s']:7.0f} {r['ratio']:8.2f} | "
+            f"{r['env_cpu_us']:7.0f} {r['sim_cpu_us']:8.0f} {r['cpu_ratio']:9.2f}",
             flush=True,
         )
     if not args.no_profile:

@@ -498,19 +498,15 @@ class SumoDrivingEnv(gym.Env[Obs, NDArray[np.float32]]):
         s_gap, d, v_long, v_lat = self._road_coords(st, lp, lane, sel, det, ego_lat)
         num = det.num
         decel = num[:, 4] if self._decel_col else num[:, 3]
-        rows = np.column_stack(
-            (
-                np.ones(len(idx_list)),
-                s_gap,
-                d,
-                v_long,
-                v_lat,
-                sel[:, 4],
-                sel[:, 5],
-                decel,
-                sel[:, 2] - st.psi,  # heading relative to the ego's, unwrapped (history only)
-            )
-        )
+        rows = np.empty((len(idx_list), 9))
+        rows[:, 0] = 1.0
+        rows[:, 1] = s_gap
+        rows[:, 2] = d
+        rows[:, 3] = v_long
+        rows[:, 4] = v_lat
+        rows[:, 5:7] = sel[:, 4:6]
+        rows[:, 7] = decel
+        rows[:, 8] = sel[:, 2] - st.psi  # heading relative to the ego's, unwrapped (history only)
         dist = np.hypot(s_gap, d)
         order = np.argsort(dist, kind="stable")
         if dist[order[-1]] > NEIGHBOUR_RANGE_M:
@@ -574,7 +570,8 @@ class SumoDrivingEnv(gym.Env[Obs, NDArray[np.float32]]):
         length = self.route.length
         if self.route.closed:
             coords, ce = coords % length, ce % length
-        gap = np.interp(coords, knots, arcs) - float(np.interp(ce, knots, arcs))
+        arc = np.interp(np.append(coords, ce), knots, arcs)  # one call for both
+        gap = arc[:-1] - arc[-1]
         if self.route.closed:
             gap = (gap + 0.5 * loop) % loop - 0.5 * loop
         return gap
@@ -684,35 +681,52 @@ class SumoDrivingEnv(gym.Env[Obs, NDArray[np.float32]]):
         st = self.state
         assert st is not None
         x, y, h = st.x, st.y, st.psi
+        n_track = self._track_angles.shape[0]
+        # one fresh float32 buffer a step; every key is a view of its own part of it
+        buf = np.empty(n_track + 55, np.float32)
         if frame.on_road:
             seg_a, seg_d = self.road.boundary_segments(x, y, self._range)
-            rays = rangefinders(x, y, h, self._ray_angles, seg_a, seg_d, self._range)
-            track, focus = rays[:-5], rays[-5:]
+            buf[: n_track + 5] = rangefinders(
+                x, y, h, self._ray_angles, seg_a, seg_d, self._range
+            )
         else:
-            track = np.full(self._track_angles.shape[0], -1.0)
-            focus = np.full(5, -1.0)
+            buf[: n_track + 5] = -1.0
         sectors, _ = opponent_sectors(x, y, h, frame.neighbours.xy, self._range)
-        f32 = np.float32
+        k = n_track + 5
+        buf[k : k + 36] = sectors
         lane, lane_err = frame.lane, frame.lane_err
+        buf[k + 36 : k + 40] = st.wheel_speeds
+        buf[k + 40 : k + 50] = (
+            lane_err,
+            frame.track_pos,
+            st.vx,
+            st.vy,
+            st.rpm,
+            frame.lane_point.lateral,
+            lane_err,
+            lane.width,
+            lane.speed,
+            frame.safe_speed,
+        )
         obs = {
-            "angle": np.array([lane_err], f32),
-            "trackPos": np.array([frame.track_pos], f32),
-            "speedX": np.array([st.vx], f32),
-            "speedY": np.array([st.vy], f32),
-            "rpm": np.array([st.rpm], f32),
-            "wheelSpinVel": np.asarray(st.wheel_speeds, f32),
-            "track": track.astype(f32),
-            "focus": focus.astype(f32),
-            "opponents": sectors.astype(f32),
-            "laneOffset": np.array([frame.lane_point.lateral], f32),
-            "laneHeadingError": np.array([lane_err], f32),
-            "laneWidth": np.array([lane.width], f32),
-            "speedLimit": np.array([lane.speed], f32),
-            "sumoSafeSpeed": np.array([frame.safe_speed], f32),
+            "angle": buf[k + 40 : k + 41],
+            "trackPos": buf[k + 41 : k + 42],
+            "speedX": buf[k + 42 : k + 43],
+            "speedY": buf[k + 43 : k + 44],
+            "rpm": buf[k + 44 : k + 45],
+            "wheelSpinVel": buf[k + 36 : k + 40],
+            "track": buf[:n_track],
+            "focus": buf[n_track:k],
+            "opponents": buf[k : k + 36],
+            "laneOffset": buf[k + 45 : k + 46],
+            "laneHeadingError": buf[k + 46 : k + 47],
+            "laneWidth": buf[k + 47 : k + 48],
+            "speedLimit": buf[k + 48 : k + 49],
+            "sumoSafeSpeed": buf[k + 49 : k + 50],
             NEIGHBOURS_KEY: (
                 frame.neighbours_obs
                 if frame.neighbours_obs is not None
-                else np.zeros(NEIGHBOURS_SHAPE, f32)
+                else np.zeros(NEIGHBOURS_SHAPE, np.float32)
             ),
         }
         self.last_obs = obs
@@ -835,7 +849,7 @@ class SumoDrivingEnv(gym.Env[Obs, NDArray[np.float32]]):
         distance. TTC counts vehicles in the ego's path (lateral overlap) that close in on it.
         """
         if nb.xy.shape[0] == 0:
-            return math.inf, math.inf, EGO_ID in self.sim.colliding_ids(), -1
+            return math.inf, math.inf, self.sim.ego_collided(), -1
         p = self.params
         c, s = math.cos(st.psi), math.sin(st.psi)
         dx = nb.xy[:, 0] - st.x
@@ -868,13 +882,15 @@ class SumoDrivingEnv(gym.Env[Obs, NDArray[np.float32]]):
                 hits = near[overlap]
                 hit = int(hits[np.argmin(np.hypot(dx[hits], dy[hits]))])
         if not collided:
-            collided = EGO_ID in self.sim.colliding_ids()
+            collided = self.sim.ego_collided()
         # relative longitudinal speed of each opponent in the ego frame
         rel_lon = nb.speed * np.cos(nb.heading - st.psi) - st.vx
         closing = np.where(lon > 0, -rel_lon, rel_lon)
-        ok = (lat_gap < 0.3) & (closing > 0.05)
-        ttc = float(np.min(np.maximum(lon_gap[ok], 0.0) / closing[ok])) if ok.any() else math.inf
-        return float(np.min(gaps)), ttc, collided, hit
+        ok = np.flatnonzero((lat_gap < 0.3) & (closing > 0.05))
+        ttc = (
+            float((np.maximum(lon_gap[ok], 0.0) / closing[ok]).min()) if ok.size else math.inf
+        )
+        return float(gaps.min()), ttc, collided, hit
 
     # ----------------------------------------------------------------------------- misc
     def render(self) -> NDArray[np.uint8] | None:

@@ -410,6 +410,11 @@ class Sim:
         self._vtype_decel[type_id] = dd
         return dd
 
+    def ego_collided(self) -> bool:
+        """Whether SUMO reported the ego in a collision during the last step."""
+        sim = libsumo.simulation
+        return sim.getCollidingVehiclesNumber() > 0 and EGO_ID in sim.getCollidingVehiclesIDList()
+
     def colliding_ids(self) -> tuple[str, ...]:
         """Vehicles SUMO reported in a collision during the last step."""
         return tuple(libsumo.simulation.getCollidingVehiclesIDList())
