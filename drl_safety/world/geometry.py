@@ -39,9 +39,8 @@ def ray_cast(
     ``seg_a[k]`` to ``seg_a[k] + seg_d[k]`` (shapes (N, 2)). Rays that hit nothing within
     ``max_range`` return ``max_range``. A ray starting exactly on a segment returns 0.
     """
-    out = np.full(angles.shape[0], max_range)
     if seg_a.shape[0] == 0:
-        return out
+        return np.full(angles.shape[0], max_range)
     rx = np.cos(angles)[:, None]  # (R, 1)
     ry = np.sin(angles)[:, None]
     px = (seg_a[:, 0] - ox)[None, :]  # (1, N)
@@ -53,10 +52,9 @@ def ray_cast(
         inv = 1.0 / denom
         t = (px * sy - py * sx) * inv  # distance along the ray
         u = (px * ry - py * rx) * inv  # fraction along the segment
-    hit = (t >= 0.0) & (u >= 0.0) & (u <= 1.0) & np.isfinite(t)
-    t = np.where(hit, t, max_range)
-    np.minimum(t.min(axis=1), max_range, out=out)
-    return out
+        hit = (t >= 0.0) & (u >= 0.0) & (u <= 1.0)  # u in [0, 1]: inv, so t, is finite
+    # the nearest hit of each ray, max_range where none is nearer
+    return np.min(t, axis=1, initial=max_range, where=hit)
 
 
 def rect_corners(

@@ -94,6 +94,8 @@ class Road:
         self._build_area(net)
         self._lane_cells: dict[tuple[int, int], NDArray[np.intp]] = {}
         self._boundary_cells: dict[tuple[int, int], NDArray[np.intp]] = {}
+        # the cells' segments themselves (read-only: shared by every query of the cell)
+        self._boundary_arrays: dict[tuple[int, int], tuple[FloatArray, FloatArray]] = {}
 
     # ----------------------------------------------------------------------------- building
     def _build_lanes(self, net: sumolib.net.Net) -> None:
@@ -313,7 +315,11 @@ class Road:
             dist = np.hypot(self.bnd_mid[:, 0] - cx, self.bnd_mid[:, 1] - cy) - self.bnd_half
             cand = np.flatnonzero(dist <= r)
             self._boundary_cells[key[:2]] = cand
-        return self.bnd_a[cand], self.bnd_d[cand]
+            a, d = self.bnd_a[cand], self.bnd_d[cand]
+            a.setflags(write=False)
+            d.setflags(write=False)
+            self._boundary_arrays[key[:2]] = (a, d)
+        return self._boundary_arrays[key[:2]]
 
     def lane_pose(self, lane: int, s: float) -> tuple[float, float, float]:
         """Point ``(x, y)`` [m] and heading [rad] at arc length ``s`` along a lane centreline."""

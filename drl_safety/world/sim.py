@@ -38,6 +38,17 @@ _VARS = (
     libsumo.VAR_SPEED_LAT,
     libsumo.VAR_TYPE,
 )
+# the numeric variables of _VARS read for every neighbour, in Neighbours' column order
+_NUM_VARS = (
+    libsumo.VAR_POSITION,
+    libsumo.VAR_ANGLE,
+    libsumo.VAR_SPEED,
+    libsumo.VAR_LENGTH,
+    libsumo.VAR_WIDTH,
+    libsumo.VAR_LANEPOSITION,
+    libsumo.VAR_LANEPOSITION_LAT,
+    libsumo.VAR_SPEED_LAT,
+)
 MATCH_THRESHOLD_M = 8.0  # moveToXY lane-search radius [m]; SUMO's default of 100 m costs more
 _active: list[Sim] = []  # libsumo allows one simulation per process
 
@@ -82,6 +93,8 @@ class Neighbours:
     raw: tuple[dict[int, Any], ...] = ()
     # (M, 6): the columns above side by side (centre x, y, heading, speed, length, width)
     packed: FloatArray | None = None
+    # (M, 3): SUMO's lane position, lateral lane offset and lateral speed (for lane_details)
+    lane_num: FloatArray | None = None
 
 
 @dataclass(frozen=True, slots=True)
@@ -318,15 +331,14 @@ class Sim:
         if not res:
             return _EMPTY, ego
         ids = tuple(res)
-        pos, ang, spd, lng, wid = (
-            libsumo.VAR_POSITION,
-            libsumo.VAR_ANGLE,
-            libsumo.VAR_SPEED,
-            libsumo.VAR_LENGTH,
-            libsumo.VAR_WIDTH,
-        )
+        pos, ang, spd, lng, wid, lpos, llat, slat = _NUM_VARS
+        # columns 6-8 (lane position, lateral offset, lateral speed) for lane_details
         arr = np.array(
-            [(*v[pos], v[ang], v[spd], v[lng], v[wid]) for v in res.values()], dtype=float
+            [
+                (*v[pos], v[ang], v[spd], v[lng], v[wid], v[lpos], v[llat], v[slat])
+                for v in res.values()
+            ],
+            dtype=float,
         )
         # packed in place: columns centre x, centre y, heading, speed, length, width
         heading = np.radians(90.0 - arr[:, 2])
@@ -343,7 +355,8 @@ class Sim:
                 arr[:, 4],
                 arr[:, 5],
                 tuple(res.values()),
-                arr,
+                arr[:, :6],
+                arr[:, 6:],
             ),
             ego,
         )
@@ -370,9 +383,12 @@ class Sim:
         if self._decel_override:
             over = self._decel_override
             dd = [over.get(nb.ids[i], d) for i, d in zip(idx, dd, strict=True)]
-        num = np.array(
-            [(v[lpos], v[llat], v[slat], *d) for v, d in zip(rows, dd, strict=True)], dtype=float
-        )
+        num = np.empty((len(idx), 5))
+        if nb.lane_num is not None:
+            num[:, :3] = nb.lane_num[idx]
+        else:
+            num[:, :3] = [(v[lpos], v[llat], v[slat]) for v in rows]
+        num[:, 3:] = dd
         return LaneDetails(
             lane_id=tuple([v[lid] for v in rows]),
             lane_pos=num[:, 0],
