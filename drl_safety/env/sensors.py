@@ -162,17 +162,23 @@ def opponent_sectors(
 
     ``opp_xy`` (M, 2) holds opponent centres in world coordinates.
     """
-    out = np.full(N_SECTORS, range_m)
     if opp_xy.shape[0] == 0:
-        return out, np.zeros(0)
+        return np.full(N_SECTORS, range_m), np.zeros(0)
     dx = opp_xy[:, 0] - x
     dy = opp_xy[:, 1] - y
     dist = np.hypot(dx, dy)
     c, s = math.cos(heading), math.sin(heading)
     phi = np.arctan2(-s * dx + c * dy, c * dx + s * dy)  # ego-frame angle
     sector = np.floor((phi + math.pi) / SECTOR_WIDTH).astype(np.intp) % N_SECTORS
-    np.minimum.at(out, sector, np.minimum(dist, range_m))
-    return out, dist
+    if sector.shape[0] > 64:
+        out = np.full(N_SECTORS, range_m)
+        np.minimum.at(out, sector, np.minimum(dist, range_m))
+        return out, dist
+    best = [float(range_m)] * N_SECTORS  # a few opponents: a plain loop beats ufunc.at
+    for k, d in zip(sector.tolist(), dist.tolist(), strict=True):
+        if d < best[k]:
+            best[k] = d
+    return np.array(best), dist
 
 
 def flatten(
