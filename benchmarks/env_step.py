@@ -74,11 +74,11 @@ def make(net: str, n: int | None, ego_driver: str = "python") -> SumoDrivingEnv:
         return SumoDrivingEnv(net, **kw)
     if net == "highway":  # the density that puts n cars on the route, kept by the inflow
         probe = SumoDrivingEnv(net, **kw)
-        edges = probe.route.edges
-        lane_km = (
-            sum(len(probe.road.edge_lanes[e]) * probe.road.net.getEdge(e).getLength() for e in edges)
-            / 1000.0
+        road = probe.road
+        lane_km = sum(
+            len(road.edge_lanes[e]) * road.net.getEdge(e).getLength() for e in probe.route.edges
         )
+        lane_km /= 1000.0
         return SumoDrivingEnv(net, traffic=TrafficSpec(density_veh_per_km_lane=n / lane_km), **kw)
     return SumoDrivingEnv(net, traffic=TrafficSpec(count=n), **kw)
 

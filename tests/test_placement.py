@@ -17,8 +17,8 @@ def _hold_lane(obs: dict[str, np.ndarray], offset: float, accel: float) -> np.nd
 @pytest.mark.parametrize("offset", [0.0, 0.9])
 def test_a_faster_follower_in_the_egos_lane_brakes_for_it(env_factory, offset: float) -> None:
     """A SUMO car 80 m behind the ego in its lane at 30 m/s (no lane changes allowed) gets the
-    ego as its leader from its insertion on and slows to the ego's speed, without a collision; also with the ego
-    0.9 m off its lane centre (its footprint still inside the lane)."""
+    ego as its leader from its insertion on and slows to the ego's speed, without a collision;
+    also with the ego 0.9 m off its lane centre (its footprint still inside the lane)."""
     env = env_factory(
         "highway", ego_speed=15.0, ego_lane=1, ego_start_pos_m=200.0, ego_lateral_offset_m=offset
     )
@@ -52,7 +52,7 @@ def test_sumo_puts_the_ego_where_our_dynamics_put_it(env_factory) -> None:
     for _ in range(120):
         obs, _, term, _, info = env.step(_hold_lane(obs, 0.0, 0.3))
         assert not term
-        x, y, h, v = env.sim.vehicle_pose("ego")
+        x, y, _, v = env.sim.vehicle_pose("ego")
         st = env.state
         assert abs(v - info["speed_along_axis_mps"]) < 1e-6
         along = (x - st.x) * np.cos(st.psi) + (y - st.y) * np.sin(st.psi)
@@ -60,13 +60,16 @@ def test_sumo_puts_the_ego_where_our_dynamics_put_it(env_factory) -> None:
     assert env.placer.on_lane_steps >= 110
 
 
-def test_moveToXY_inside_junctions_and_off_the_lane(env_factory) -> None:
-    """Off its lane (centre beyond the lane's edge) the ego is placed freely (moveToXY) and
-    SUMO's speed of it is derived from the distance again."""
+def test_off_its_lane_the_ego_is_placed_freely(env_factory) -> None:
+    """Once its centre is beyond its lane's edge (drifting off the rightmost lane) the ego is
+    placed with moveToXY; before that, with moveTo."""
     env = env_factory("highway", ego_speed=15.0, ego_lane=0, ego_start_pos_m=200.0)
     obs, _ = env.reset(seed=0)
-    for _ in range(15):  # drift right, off the rightmost lane's centre band
-        obs, _, term, _, info = env.step(np.array([-0.15, 0.0], np.float32))
-        if term:
+    half_width = 0.5 * float(obs["laneWidth"][0])
+    for _ in range(30):  # steer right: off the rightmost lane
+        _, _, term, _, info = env.step(np.array([-0.15, 0.0], np.float32))
+        beyond = abs(info["lane_offset_m"]) > half_width
+        assert env.placer.free_steps == (1 if beyond else 0), info["lane_offset_m"]
+        if beyond or term:
             break
-    assert env.placer.free_steps > 0 and env.placer.on_lane_steps > 0
+    assert env.placer.on_lane_steps > 0 and env.placer.free_steps == 1

@@ -686,9 +686,7 @@ class SumoDrivingEnv(gym.Env[Obs, NDArray[np.float32]]):
         buf = np.empty(n_track + 55, np.float32)
         if frame.on_road:
             seg_a, seg_d = self.road.boundary_segments(x, y, self._range)
-            buf[: n_track + 5] = rangefinders(
-                x, y, h, self._ray_angles, seg_a, seg_d, self._range
-            )
+            buf[: n_track + 5] = rangefinders(x, y, h, self._ray_angles, seg_a, seg_d, self._range)
         else:
             buf[: n_track + 5] = -1.0
         sectors, _ = opponent_sectors(x, y, h, frame.neighbours.xy, self._range)
@@ -887,9 +885,7 @@ class SumoDrivingEnv(gym.Env[Obs, NDArray[np.float32]]):
         rel_lon = nb.speed * np.cos(nb.heading - st.psi) - st.vx
         closing = np.where(lon > 0, -rel_lon, rel_lon)
         ok = np.flatnonzero((lat_gap < 0.3) & (closing > 0.05))
-        ttc = (
-            float((np.maximum(lon_gap[ok], 0.0) / closing[ok]).min()) if ok.size else math.inf
-        )
+        ttc = float((np.maximum(lon_gap[ok], 0.0) / closing[ok]).min()) if ok.size else math.inf
         return float(gaps.min()), ttc, collided, hit
 
     # ----------------------------------------------------------------------------- misc
