@@ -14,9 +14,10 @@ re-recorded once, deliberately, when the ego's placement in SUMO changed from ``
 ``moveTo`` on its projected lane with ``setSpeed`` (drl_safety.env.placement): SUMO's traffic
 then reacts to the ego at a slightly different position and speed (its lane centre, the
 speed set instead of derived from the distance), so opponent positions drift apart after 4 to
-169 steps (first in the opponent sectors, by 0.2 mm to 2 mm), and nothing in the ego's own
-state differs before. Every later speed-up (preallocated arrays, vectorised sensors and
-neighbours) is checked against that recording, exactly.
+169 steps (first seen in the opponent sectors: by 0.2 and 2 mm in two cases, an opponent in
+another sector in the third), and nothing in the ego's own state differs before. Every later
+speed-up (one observation buffer, fewer numpy calls in the sensors and the neighbours) is
+checked against that recording, exactly.
 """
 
 from __future__ import annotations
