@@ -106,6 +106,21 @@ def test_opponent_sectors_geometry() -> None:
     assert empty.shape == (N_SECTORS,) and np.all(empty == 200.0)
 
 
+@pytest.mark.parametrize("n", [3, 64, 65, 300])
+def test_opponent_sectors_few_and_many_give_the_same_nearest(n: int) -> None:
+    """The plain loop (up to 64 opponents) and ufunc.at (more) both keep, per sector, the
+    nearest distance capped at the range; two opponents share a sector on purpose."""
+    rng = np.random.default_rng(n)
+    opp = rng.uniform(-250.0, 250.0, (n, 2))
+    opp[1] = opp[0] * 0.5  # same direction, nearer
+    sectors, dist = opponent_sectors(1.0, -2.0, 0.3, opp)
+    phi = np.arctan2(opp[:, 1] + 2.0, opp[:, 0] - 1.0) - 0.3
+    k = np.floor((np.mod(phi + math.pi, 2 * math.pi)) / (2 * math.pi / N_SECTORS)).astype(int)
+    for i in range(N_SECTORS):
+        inside = np.minimum(dist[k % N_SECTORS == i], 200.0)
+        assert sectors[i] == pytest.approx(inside.min() if inside.size else 200.0)
+
+
 def test_sensor_config_errors() -> None:
     with pytest.raises(ConfigError, match="track_preset"):
         SensorConfig(track_preset="torcs_99")
