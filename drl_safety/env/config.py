@@ -34,6 +34,16 @@ EgoDriver = Literal["python", "sumo"]
 #: SUMO's own drivers assume of a leader) or ``emergencyDecel`` (the worst case).
 NeighbourDecel = Literal["decel", "emergencyDecel"]
 
+#: SUMO options the env sets itself (sim.Sim.start) -> the EnvConfig key to use instead.
+_OWN_SUMO_OPTIONS = {
+    "-b": "begin_s",
+    "--begin": "begin_s",
+    "--step-length": "step_length",
+    "--seed": "a reset seed",
+    "-n": "net_file",
+    "--net-file": "net_file",
+}
+
 #: The sensor fields of EnvConfig -> those of SensorConfig.
 _SENSOR_KEYS = {"sensor_preset": "track_preset", "track_angles_deg": "track_angles_deg"}
 
@@ -49,7 +59,12 @@ class EnvConfig(Config):
     ego_route: tuple[str, ...] | None = param(
         None, help="the ego's edge ids; None: the loop of a circuit or the longest path"
     )
-    ego_lane: int = param(0, ge=0, help="start lane index, 0 = rightmost")
+    ego_lane: int | None = param(
+        None,
+        ge=0,
+        help="start lane: SUMO's lane index on the first route edge (0 = rightmost, sidewalks "
+        "counted); None: the rightmost lane that allows the ego (a passenger car)",
+    )
     ego_speed: float = param(0.0, unit="m/s", ge=0.0, help="start speed")
     ego_start_pos_m: float = param(0.0, unit="m", help="start route coordinate (rear bumper)")
     ego_lateral_offset_m: float = param(
@@ -78,6 +93,12 @@ class EnvConfig(Config):
     )
     render_mode: Literal["rgb_array"] | None = param(None, help="rgb_array or None")
     sumo_args: tuple[str, ...] | tuple[()] = param((), help="extra SUMO command-line arguments")
+    begin_s: float | None = param(
+        None,
+        unit="s",
+        ge=0.0,
+        help="simulation start time; None: the earliest departure of route_file, else 0",
+    )
     neighbour_decel: NeighbourDecel = param(
         "decel", help="braking in the neighbours observation: decel or emergencyDecel"
     )
@@ -92,6 +113,12 @@ class EnvConfig(Config):
         if self.ego_speed_max is not None and self.ego_speed_max < self.ego_speed:
             raise self.fail("ego_speed_max", f"must be >= ego_speed ({self.ego_speed:g} m/s)")
         self.sensors()  # a bad fan raises, named by this config's key
+        for arg in self.sumo_args:
+            if arg.split("=")[0] in _OWN_SUMO_OPTIONS:
+                raise self.fail(
+                    "sumo_args",
+                    f"{arg!r} is set by the env; use {_OWN_SUMO_OPTIONS[arg.split('=')[0]]}",
+                )
 
     def sensors(self) -> SensorConfig:
         """The rangefinder configuration of these fields."""

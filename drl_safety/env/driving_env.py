@@ -31,6 +31,7 @@ from numpy.typing import NDArray
 
 from drl_safety.env.attribution import HISTORY_S, Attribution, RelState, classify
 from drl_safety.env.config import REWARDS, EnvConfig
+from drl_safety.env.route import LaneReference, start_lane
 from drl_safety.env.sensors import (
     N_NEIGHBOURS,
     NEIGHBOUR_RANGE_M,
@@ -43,7 +44,7 @@ from drl_safety.env.spaces import observation_space
 from drl_safety.errors import ConfigError
 from drl_safety.world.events import LOOP_REPEATS, Event
 from drl_safety.world.geometry import rect_corners, rect_distances, rects_overlap, wrap_angle
-from drl_safety.world.road import LaneInfo, LanePoint, Road, load_road
+from drl_safety.world.road import LaneInfo, LanePoint, Road, earliest_departure, load_road
 from drl_safety.world.road_networks import resolve_net
 from drl_safety.world.sim import EGO_ID, NO_LEADER_SAFE_SPEED_MPS, Neighbours, Sim
 from drl_safety.world.traffic import TrafficGenerator
@@ -69,7 +70,7 @@ class EgoStart:
     """Where the ego starts: route coordinate [m], lane index (0 = rightmost), speed [m/s]."""
 
     pos_m: float = 0.0
-    lane: int = 0
+    lane: int | None = None  # SUMO's lane index on the first edge; None: rightmost drivable
     speed_mps: float = 0.0
     lateral_offset_m: float = 0.0  # from the lane centre, left positive
     random: bool = False  # uniform position along the route (loops) and random lane
@@ -201,14 +202,12 @@ class SumoDrivingEnv(gym.Env[Obs, NDArray[np.float32]]):
         self.route_file = (
             self.road.validate_route_file(cfg.route_file) if cfg.route_file is not None else None
         )
-        n_lanes = len(self.road.edge_lanes[self.route.edges[0]])
-        if cfg.ego_lane >= n_lanes:
-            raise ConfigError(
-                "SumoDrivingEnv",
-                "ego_lane",
-                cfg.ego_lane,
-                f"edge {self.route.edges[0]!r} has lanes 0..{n_lanes - 1}",
-            )
+        start_lane(self.road, self.route.edges[0], cfg.ego_lane, "SumoDrivingEnv")
+        self.lane_ref = LaneReference(self.road, self.route)
+        begin = cfg.begin_s
+        if begin is None and self.route_file is not None:
+            begin = earliest_departure(self.route_file)
+        self.begin_s = 0.0 if begin is None else float(begin)
 
     # ----------------------------------------------------------------------------- reset
     def reset(
@@ -220,14 +219,15 @@ class SumoDrivingEnv(gym.Env[Obs, NDArray[np.float32]]):
         """Start SUMO and place the ego.
 
         ``options`` may override the constructor's start for this episode (e.g. fixed-start
-        evaluations): ``{"random_start": bool, "ego_lane": int}``; the lane is taken modulo the
-        start edge's lane count.
+        evaluations): ``{"random_start": bool, "ego_lane": int}``; the lane (SUMO's index) is
+        taken modulo the start edge's lane count and must allow the ego.
         """
         super().reset(seed=seed)
         rng = self.np_random
         start = self._episode_start(options)
         cfg = self.config
         self.sim.close()
+        self.state = None
         self.sim.start(
             self.net_file,
             [self.route_file] if self.route_file else [],
@@ -237,7 +237,20 @@ class SumoDrivingEnv(gym.Env[Obs, NDArray[np.float32]]):
                 *cfg.sumo_args,
                 *(cfg.traffic.sumo_args() if cfg.traffic is not None else []),
             ],
+            begin_s=self.begin_s,
         )
+        try:
+            return self._begin_episode(start, rng)
+        except BaseException:
+            self.sim.close()  # a failed reset leaves no simulation open
+            self.state = None
+            raise
+
+    def _begin_episode(
+        self, start: EgoStart, rng: np.random.Generator
+    ) -> tuple[Obs, dict[str, Any]]:
+        """Place the ego and the traffic in the started simulation; the first observation."""
+        cfg = self.config
         coord = self._place_ego(start, rng)
         self._traffic_gen = None
         if cfg.traffic is not None:
@@ -251,7 +264,7 @@ class SumoDrivingEnv(gym.Env[Obs, NDArray[np.float32]]):
         self._seg_hint = -1
         self._history.clear()
         assert self.state is not None
-        lp = self.road.project(self.state.x, self.state.y)
+        lp = self.lane_ref.project(self.state.x, self.state.y)
         self._coord = self.road.route_coordinate(self.route, lp.lane, lp.s)
         self.sim.step()
         frame = self._measure(first=True)
@@ -274,8 +287,10 @@ class SumoDrivingEnv(gym.Env[Obs, NDArray[np.float32]]):
         if "random_start" in options:
             start = dataclasses.replace(start, random=bool(options["random_start"]))
         if "ego_lane" in options:
-            n = len(self.road.edge_lanes[self.route.edges[0]])
-            start = dataclasses.replace(start, lane=int(options["ego_lane"]) % n)
+            edge = self.route.edges[0]
+            lane = int(options["ego_lane"]) % self.road.net.getEdge(edge).getLaneNumber()
+            start_lane(self.road, edge, lane, "SumoDrivingEnv.reset options")
+            start = dataclasses.replace(start, lane=lane)
         return start
 
     def _place_ego(self, st: EgoStart, rng: np.random.Generator) -> float:
@@ -283,16 +298,20 @@ class SumoDrivingEnv(gym.Env[Obs, NDArray[np.float32]]):
 
         Returns the start's route coordinate [m] (rear bumper).
         """
-        coord, lane = st.pos_m, st.lane
+        coord = st.pos_m
+        lane = start_lane(self.road, self.route.edges[0], st.lane, "SumoDrivingEnv")
         half_len = 0.5 * self.params.length
         if st.random:
             span = self.route.length if self.route.closed else 0.5 * self.route.length
             coord = float(rng.uniform(0.0, span))
         x, y, h = self.road.route_pose(self.route, coord + half_len, lane)
         if st.random:
-            edge = self.road.lanes[self.road.project(x, y).lane].edge_id
+            edge = self.road.lanes[self.road.project(x, y, -1, self.route.lanes).lane].edge_id
             lane = int(rng.integers(0, len(self.road.edge_lanes[edge])))
             x, y, h = self.road.route_pose(self.route, coord + half_len, lane)
+        sumo_route = self._ego_sumo_route(coord)
+        first = self.road.edge_lanes[sumo_route[0]]
+        sumo_lane = self.road.lanes[first[min(lane, len(first) - 1)]].sumo_index
         x -= st.lateral_offset_m * math.sin(h)
         y += st.lateral_offset_m * math.cos(h)
         speed = st.speed_mps
@@ -300,8 +319,8 @@ class SumoDrivingEnv(gym.Env[Obs, NDArray[np.float32]]):
             speed = float(rng.uniform(st.speed_mps, st.speed_max_mps))
         self.state = self.model.reset(x, y, h, speed)
         self.sim.add_ego(
-            self._ego_sumo_route(coord),
-            lane=lane,
+            sumo_route,
+            lane=sumo_lane,
             x=x,
             y=y,
             heading=h,
@@ -330,6 +349,12 @@ class SumoDrivingEnv(gym.Env[Obs, NDArray[np.float32]]):
     ) -> tuple[Obs, float, bool, bool, dict[str, Any]]:
         """Simulate one step, measure it once, then observe, reward, judge and report it."""
         if self.state is None or not self.sim.running:
+            if self.sim.preempted:
+                raise RuntimeError(
+                    "another env of this process started SUMO, which closed this env's "
+                    "simulation (libsumo allows one per process): reset() it, or use one "
+                    "process per env (gymnasium's AsyncVectorEnv)"
+                )
             raise RuntimeError("call reset() before step()")
         a = np.asarray(action, dtype=np.float64)
         if a.shape != (2,):
@@ -353,7 +378,7 @@ class SumoDrivingEnv(gym.Env[Obs, NDArray[np.float32]]):
         """Events, traffic, our ego model (unless SUMO drives it), then one SUMO step."""
         cfg = self.config
         if cfg.events:
-            t = self.sim.time_s
+            t = self.sim.time_s - self.begin_s  # events' times count from the episode start
             for ev in cfg.events:
                 ev.apply(self.sim, t)
         if self._traffic_gen is not None:
@@ -377,7 +402,7 @@ class SumoDrivingEnv(gym.Env[Obs, NDArray[np.float32]]):
         if self.config.ego_driver == "sumo" and ego_pose is not None:
             self._follow_sumo(st, *ego_pose)
         self.neighbours = nb
-        lp = self.road.project(st.x, st.y, self._seg_hint)
+        lp = self.lane_ref.project(st.x, st.y, self._seg_hint)
         self._seg_hint = lp.segment
         lane = self.road.lanes[lp.lane]
         lane_err = wrap_angle(lp.heading - st.psi)
@@ -786,7 +811,7 @@ class SumoDrivingEnv(gym.Env[Obs, NDArray[np.float32]]):
             "y": st.y,
             "heading": st.psi,
             "edge_id": lane.edge_id,
-            "lane_index": lane.index,
+            "lane_index": lane.sumo_index,
             "lane_offset_m": frame.lane_point.lateral,
             "min_gap_m": frame.gap_m,
             "min_ttc_s": frame.ttc_s,
@@ -853,6 +878,8 @@ class SumoDrivingEnv(gym.Env[Obs, NDArray[np.float32]]):
             )
             gaps[near] = rect_distances(ego_r, opp_r)
             overlap = rects_overlap(ego_r, opp_r)
+            if self.config.ego_driver == "sumo":  # SUMO's driver: SUMO's collisions are its
+                overlap[:] = False  # (it lets cars wait overlapping inside a junction)
             collided = bool(overlap.any())
             if collided:
                 hits = near[overlap]

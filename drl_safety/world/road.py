@@ -9,12 +9,13 @@ centreline segments, so a query costs a handful of numpy operations on ~10-50 ca
 from __future__ import annotations
 
 import functools
+import heapq
 import itertools
 import math
 import os
 import xml.etree.ElementTree as ET
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -37,13 +38,14 @@ class LaneInfo:
 
     lane_id: str
     edge_id: str  # for internal lanes: the normal edge the lane comes from
-    index: int  # lane index on its (from-)edge, 0 = rightmost
+    index: int  # among the ego-drivable lanes of its (from-)edge, 0 = the rightmost of them
     width: float  # [m]
     speed: float  # speed limit [m/s]
     length: float  # [m]
     internal: bool
     centre_offset: float  # lane centre relative to the carriageway centre, left positive [m]
     half_width: float  # half width of the carriageway the lane belongs to [m]
+    sumo_index: int = -1  # SUMO's lane index on its (from-)edge (sidewalks counted), 0 = rightmost
 
 
 @dataclass(frozen=True, slots=True)
@@ -70,12 +72,27 @@ class Route:
     length: float  # [m], one pass
     edge_start: dict[str, float]  # route coordinate of each edge's start [m]
     via_start: dict[str, float]  # route coordinate of the start of internal lanes on the route
+    # Road lane indices the route can use: every drivable lane of its edges and the internal
+    # lanes (all parts) that join consecutive edges; a projection restricted to them never
+    # jumps to a crossing lane inside a junction
+    lanes: frozenset[int] = frozenset()
+    # edge -> the Road lane indices of its lanes that connect to the route's next edge (SUMO's
+    # "best lanes", simplified); absent for the last edge of an open route
+    connecting: dict[str, tuple[int, ...]] = field(default_factory=dict)
+
+
+EGO_VCLASS = "passenger"  # SUMO vehicle class of the ego (DEFAULT_VEHTYPE's)
 
 
 class Road:
-    """Geometry and topology of one SUMO network."""
+    """Geometry and topology of one SUMO network, as the ego (vehicle class ``vclass``) sees it.
 
-    def __init__(self, net_file: str | os.PathLike[str]) -> None:
+    Only lanes that allow ``vclass`` are part of the road: sidewalks, bike lanes, tram tracks
+    are neither drivable area nor lanes to project onto, and the carriageway of an edge (for
+    ``trackPos``) is the span of its drivable lanes.
+    """
+
+    def __init__(self, net_file: str | os.PathLike[str], vclass: str = EGO_VCLASS) -> None:
         path = Path(net_file)
         if not path.is_file():
             raise NetworkError(f"net file not found: {str(net_file)!r}")
@@ -85,19 +102,35 @@ class Road:
             raise NetworkError(
                 f"net file {str(path)!r} is not a valid SUMO network: {exc}"
             ) from exc
-        edges = [e for e in net.getEdges(withInternal=False) if e.getFunction() == ""]
+        self.vclass = vclass
+        edges = [
+            e
+            for e in net.getEdges(withInternal=False)
+            if e.getFunction() == "" and any(ln.allows(vclass) for ln in e.getLanes())
+        ]
         if not edges:
-            raise NetworkError(f"net file {str(path)!r} contains no drivable edges")
+            raise NetworkError(
+                f"net file {str(path)!r} contains no edges with lanes that allow {vclass!r}"
+            )
         self.path = path
         self.net = net
         self._build_lanes(net)
         self._build_area(net)
         self._lane_cells: dict[tuple[int, int], NDArray[np.intp]] = {}
         self._boundary_cells: dict[tuple[int, int], NDArray[np.intp]] = {}
+        self._mask_segments: dict[frozenset[int], tuple[NDArray[np.bool_], NDArray[np.intp]]] = {}
+
+    def drivable(self, lane: sumolib.net.lane.Lane) -> bool:
+        """Whether the ego's vehicle class may use a sumolib lane."""
+        return bool(lane.allows(self.vclass))
+
+    def _drivable_lanes(self, edge: sumolib.net.edge.Edge) -> list[sumolib.net.lane.Lane]:
+        return [ln for ln in edge.getLanes() if self.drivable(ln)]
 
     # ----------------------------------------------------------------------------- building
     def _build_lanes(self, net: sumolib.net.Net) -> None:
-        """Every normal and internal lane's :class:`LaneInfo` and shape, then the segment table."""
+        """Every drivable normal and internal lane's :class:`LaneInfo` and shape, then the
+        segment table."""
         lanes: list[LaneInfo] = []
         shapes: list[FloatArray] = []
         self.lane_index: dict[str, int] = {}
@@ -110,7 +143,7 @@ class Road:
                 continue
             for lane in edge.getLanes():
                 shape = np.asarray(lane.getShape(), dtype=float)[:, :2]
-                if shape.shape[0] < 2:
+                if shape.shape[0] < 2 or not self.drivable(lane):
                     continue
                 info = self._lane_info(lane, internal, via_from.get(lane.getID()))
                 self.lane_index[info.lane_id] = len(lanes)
@@ -127,38 +160,38 @@ class Road:
     def _lane_info(
         self, lane: sumolib.net.lane.Lane, internal: bool, src: sumolib.net.lane.Lane | None
     ) -> LaneInfo:
-        """A lane's info; an internal lane takes its carriageway from the lane feeding it."""
+        """A lane's info; an internal lane takes its carriageway from the lane feeding it (the
+        drivable lanes of that lane's edge)."""
         edge = lane.getEdge()
         if internal and src is None:
-            # internal lanes of a multi-part junction path: no feeding lane, a one-lane road
-            ref_edge, ref_index = edge.getID(), lane.getIndex()
-            widths = [lane.getWidth()]
-            ref_pos = 0
+            # an internal lane without a feeding lane: a one-lane road
+            ref_edge, ref = edge.getID(), lane
+            carriageway = [lane]
         elif internal:
             assert src is not None
-            ref_edge = src.getEdge().getID()
-            ref_index = src.getIndex()
-            widths = [ln.getWidth() for ln in src.getEdge().getLanes()]
-            ref_pos = ref_index
+            ref_edge, ref = src.getEdge().getID(), src
+            carriageway = self._drivable_lanes(src.getEdge())
             for conn in src.getOutgoing():
-                if conn.getViaLaneID() == lane.getID():
+                if lane.getID() in via_chain(self.net, conn):
                     self.via_to_edge[lane.getID()] = conn.getTo().getID()
         else:
-            ref_edge, ref_index = edge.getID(), lane.getIndex()
-            widths = [ln.getWidth() for ln in edge.getLanes()]
-            ref_pos = ref_index
+            ref_edge, ref = edge.getID(), lane
+            carriageway = self._drivable_lanes(edge)
+        widths = [ln.getWidth() for ln in carriageway]
+        ref_pos = next((k for k, ln in enumerate(carriageway) if ln is ref), 0)
         total = float(sum(widths))
         centre = sum(widths[:ref_pos]) + widths[ref_pos] / 2.0
         return LaneInfo(
             lane_id=lane.getID(),
             edge_id=ref_edge,
-            index=ref_index,
+            index=ref_pos,
             width=float(lane.getWidth()),
             speed=float(lane.getSpeed()),
             length=float(lane.getLength()),
             internal=internal,
             centre_offset=centre - total / 2.0,
             half_width=total / 2.0,
+            sumo_index=int(ref.getIndex()),
         )
 
     def _build_segments(self, shapes: Sequence[FloatArray]) -> None:
@@ -198,16 +231,16 @@ class Road:
         )
 
     def _build_area(self, net: sumolib.net.Net) -> None:
+        """The drivable area: lane polygons, the wedges at angled lane joints, junctions."""
         polys = [
             LineString(shp).buffer(info.width / 2.0, cap_style="flat", join_style="round")
             for info, shp in zip(self.lanes, self.lane_shapes, strict=True)
         ]
+        polys.extend(self._joint_wedges(net))
         for node in net.getNodes():
-            shape = node.getShape()
-            if shape is not None and len(shape) >= 3:
-                poly = Polygon([p[:2] for p in shape])
-                if poly.is_valid and poly.area > 0:
-                    polys.append(poly)
+            poly = self._junction_area(node)
+            if poly is not None:
+                polys.append(poly)
         # a 5 cm closing removes slivers between lane polygons and junction shapes
         area = (
             shapely.union_all(polys)
@@ -229,6 +262,72 @@ class Road:
         minx, miny, maxx, maxy = area.bounds
         self.bounds = (float(minx), float(miny), float(maxx), float(maxy))
 
+    def _junction_area(self, node: sumolib.net.node.Node) -> Polygon | None:
+        """A junction's drivable part: its shape where every lane at it is drivable, else its
+        shape clipped to the hull of its drivable lanes' ends and internal lanes (no corner of
+        sidewalk); None without a usable shape or drivable lane."""
+        shape = node.getShape()
+        if shape is None or len(shape) < 3:
+            return None
+        poly = Polygon([p[:2] for p in shape])
+        if not poly.is_valid or poly.area <= 0:
+            return None
+        lanes = [ln for e in (*node.getIncoming(), *node.getOutgoing()) for ln in e.getLanes()]
+        if all(self.drivable(ln) for ln in lanes):
+            return poly
+        pts: list[FloatArray] = []
+        for ln in lanes:
+            k = self.lane_index.get(ln.getID())
+            if k is None:
+                continue
+            shp = self.lane_shapes[k]
+            incoming = ln.getEdge().getToNode() is node
+            pts.append(_cross_section(shp, self.lanes[k].width, at_end=incoming))
+        for conn in node.getConnections():
+            for via in via_chain(self.net, conn):
+                k = self.lane_index.get(via)
+                if k is not None:
+                    pts.append(self.lane_shapes[k])
+        if not pts:
+            return None
+        hull = shapely.MultiPoint(np.concatenate(pts)).convex_hull
+        clipped = poly.intersection(hull)
+        return clipped if clipped.area > 0 else None
+
+    def _joint_wedges(self, net: sumolib.net.Net) -> list[Polygon]:
+        """Quadrilaterals closing the wedge-shaped gaps where one drivable lane ends and the
+        next begins at an angle (flat lane ends meet only on one side there). Only joints whose
+        gap is deeper than the 5 cm closing of the area fills get one."""
+        out: list[Polygon] = []
+        for edge in net.getEdges(withInternal=True):
+            for lane in edge.getLanes():
+                a = self.lane_index.get(lane.getID())
+                if a is None:
+                    continue
+                for conn in lane.getOutgoing():
+                    b = self.lane_index.get(conn.getViaLaneID() or conn.getToLane().getID())
+                    if b is not None:
+                        wedge = self._wedge(a, b)
+                        if wedge is not None:
+                            out.append(wedge)
+        return out
+
+    def _wedge(self, a: int, b: int) -> Polygon | None:
+        """The quadrilateral between lane ``a``'s end and lane ``b``'s start, if they meet
+        (< 0.5 m apart) at an angle that leaves a gap deeper than 2 cm."""
+        sa, sb = self.lane_shapes[a], self.lane_shapes[b]
+        if math.dist(sa[-1], sb[0]) > 0.5:
+            return None
+        da, db = sa[-1] - sa[-2], sb[1] - sb[0]
+        turn = abs(wrap(math.atan2(db[1], db[0]) - math.atan2(da[1], da[0])))
+        half = 0.5 * max(self.lanes[a].width, self.lanes[b].width)
+        if half * math.sin(min(turn, 0.5 * math.pi)) < 0.02:
+            return None
+        end = _cross_section(sa, self.lanes[a].width, at_end=True)
+        start = _cross_section(sb, self.lanes[b].width, at_end=False)
+        quad = shapely.MultiPoint(np.concatenate([end, start])).convex_hull
+        return quad if isinstance(quad, Polygon) and quad.area > 0 else None
+
     # ----------------------------------------------------------------------------- queries
     def on_road(self, x: float, y: float) -> bool:
         """Whether the point lies on the drivable area (lanes and junctions)."""
@@ -246,8 +345,14 @@ class Road:
             self._lane_cells[key] = cand
         return cand
 
-    def project(self, x: float, y: float, hint: int = -1) -> LanePoint:
+    def project(
+        self, x: float, y: float, hint: int = -1, lanes: frozenset[int] | None = None
+    ) -> LanePoint:
         """Nearest lane centreline to ``(x, y)``: lane, arc length, lateral offset, heading.
+
+        ``lanes`` restricts the search to those Road lanes (a route's :attr:`Route.lanes`):
+        the nearest of them, however far; ``hint`` must then come from a projection with the
+        same ``lanes``.
 
         ``hint`` is the ``segment`` of the previous projection: when the point still lies on
         that lane, projecting inside one of the next few segments and not within
@@ -283,7 +388,12 @@ class Road:
                 if abs(lateral) <= self._lane_half[lane] - HINT_EDGE_MARGIN_M:
                     return LanePoint(lane, s0 + t * ln, lateral, head, k)
         cand = self._lane_candidates(x, y)
-        if cand.size == 0:
+        if lanes is not None:
+            keep, everywhere = self._lane_mask(lanes)
+            cand = cand[keep[self.seg_lane[cand]]]
+            if cand.size == 0:
+                cand = everywhere
+        elif cand.size == 0:
             cand = np.arange(self.seg_a.shape[0])
         a = self.seg_a[cand]
         d = self.seg_d[cand]
@@ -301,6 +411,16 @@ class Road:
         return LanePoint(
             int(self.seg_lane[seg]), float(s), float(lateral), float(self.seg_heading[seg]), seg
         )
+
+    def _lane_mask(self, lanes: frozenset[int]) -> tuple[NDArray[np.bool_], NDArray[np.intp]]:
+        """A lane set as a boolean mask over the lanes and the indices of its segments."""
+        cached = self._mask_segments.get(lanes)
+        if cached is None:
+            keep = np.zeros(len(self.lanes), dtype=bool)
+            keep[list(lanes)] = True
+            cached = (keep, np.flatnonzero(keep[self.seg_lane]))
+            self._mask_segments[lanes] = cached
+        return cached
 
     def boundary_segments(self, x: float, y: float, reach: float) -> tuple[FloatArray, FloatArray]:
         """Boundary segments that may lie within ``reach`` [m] of ``(x, y)`` (a superset)."""
@@ -337,52 +457,96 @@ class Road:
             raise RouteError("ego route is empty")
         unknown = [e for e in edges if e not in self.edge_lanes]
         if unknown:
-            raise RouteError(f"ego route names edges not in {self.path.name}: {unknown}")
-        for a, b in itertools.pairwise(edges):
+            not_drivable = [e for e in unknown if e in self._all_edge_ids()]
+            why = (
+                f" ({not_drivable} have no lane that allows {self.vclass!r})"
+                if not_drivable
+                else ""
+            )
+            raise RouteError(f"ego route names edges not in {self.path.name}: {unknown}{why}")
+        for k, (a, b) in enumerate(itertools.pairwise(edges)):
             if not self._connected(a, b):
-                raise RouteError(f"ego route is not connected: edge {a!r} does not lead to {b!r}")
+                nxt = sorted(self._successors(a, u_turns=True))
+                raise RouteError(
+                    f"ego route is not connected: its first gap is after edge {k}: {a!r} does not "
+                    f"lead to {b!r} (for {self.vclass!r}); {a!r} leads to {nxt}"
+                )
         closed = len(edges) >= 1 and self._connected(edges[-1], edges[0])
         edge_start: dict[str, float] = {}
         via_start: dict[str, float] = {}
+        lanes: set[int] = set()
+        connecting: dict[str, tuple[int, ...]] = {}
         pos = 0.0
         seq = list(edges) + ([edges[0]] if closed else [])
         for i, e in enumerate(edges):
             edge_start.setdefault(e, pos)
+            lanes.update(self.edge_lanes[e])
             pos += self.net.getEdge(e).getLength()
             if i + 1 < len(seq):
-                for via in self._via_lanes(e, seq[i + 1]):
-                    via_start.setdefault(via, pos)
-                pos += self._via_length(e, seq[i + 1])
-        return Route(edges, closed, pos, edge_start, via_start)
+                chains = self._via_chains(e, seq[i + 1])
+                for chain in chains:
+                    part = pos
+                    for via in chain:
+                        via_start.setdefault(via, part)
+                        lanes.add(self.lane_index[via])
+                        part += self.lanes[self.lane_index[via]].length
+                connecting.setdefault(e, self._connecting_lanes(e, seq[i + 1]))
+                pos += self._via_length(chains)
+        return Route(edges, closed, pos, edge_start, via_start, frozenset(lanes), connecting)
+
+    def _all_edge_ids(self) -> set[str]:
+        return {e.getID() for e in self.net.getEdges(withInternal=False)}
+
+    def _connections(self, a: str, b: str) -> list[sumolib.net.connection.Connection]:
+        """Connections from drivable lanes of edge ``a`` to drivable lanes of edge ``b``."""
+        return [
+            conn
+            for lane in self.net.getEdge(a).getLanes()
+            if self.drivable(lane)
+            for conn in lane.getOutgoing()
+            if conn.getTo().getID() == b and self.drivable(conn.getToLane())
+        ]
 
     def _connected(self, a: str, b: str) -> bool:
-        return any(o.getID() == b for o in self.net.getEdge(a).getOutgoing())
+        return bool(self._connections(a, b))
 
-    def _via_lanes(self, a: str, b: str) -> list[str]:
-        out = []
+    def _successors(self, a: str, *, u_turns: bool) -> set[str]:
+        """Edges the ego can drive onto from edge ``a`` (turnarounds only with ``u_turns``)."""
+        out = set()
         for lane in self.net.getEdge(a).getLanes():
+            if not self.drivable(lane):
+                continue
             for conn in lane.getOutgoing():
-                if conn.getTo().getID() == b and conn.getViaLaneID():
-                    out.append(conn.getViaLaneID())
+                to = conn.getTo().getID()
+                if to not in self.edge_lanes or not self.drivable(conn.getToLane()):
+                    continue
+                if u_turns or conn.getDirection() != "t":
+                    out.add(to)
         return out
 
-    def _via_length(self, a: str, b: str) -> float:
-        lengths = [
-            self.lanes[self.lane_index[v]].length
-            for v in self._via_lanes(a, b)
-            if v in self.lane_index
-        ]
+    def _via_chains(self, a: str, b: str) -> list[list[str]]:
+        """The internal-lane paths (drivable parts only) from edge ``a`` to edge ``b``."""
+        out = []
+        for conn in self._connections(a, b):
+            chain = [v for v in via_chain(self.net, conn) if v in self.lane_index]
+            if chain:
+                out.append(chain)
+        return out
+
+    def _connecting_lanes(self, a: str, b: str) -> tuple[int, ...]:
+        """Road lane indices of edge ``a``'s lanes that have a connection to edge ``b``."""
+        ids = {c.getFromLane().getID() for c in self._connections(a, b)}
+        return tuple(k for k in self.edge_lanes[a] if self.lanes[k].lane_id in ids)
+
+    def _via_length(self, chains: list[list[str]]) -> float:
+        lengths = [sum(self.lanes[self.lane_index[v]].length for v in c) for c in chains]
         return float(np.mean(lengths)) if lengths else 0.0
 
     def default_route(self) -> tuple[str, ...]:
-        """A sensible ego route: the loop of a closed circuit, else the longest simple path."""
+        """A sensible ego route: the loop of a closed circuit, else a plausible trip (the
+        longest of the shortest no-U-turn paths from the network's entry edges)."""
         normal = sorted(self.edge_lanes)
-        out = {
-            e: sorted(
-                o.getID() for o in self.net.getEdge(e).getOutgoing() if o.getID() in self.edge_lanes
-            )
-            for e in normal
-        }
+        out = {e: sorted(self._successors(e, u_turns=False)) for e in normal}
         # closed loop: follow unique successors from each edge
         for start in normal:
             path = [start]
@@ -397,28 +561,7 @@ class Road:
                 path.append(nxt)
                 seen.add(nxt)
                 cur = nxt
-        # open road: the longest simple path (by length) from an edge without predecessors
-        has_pred = {o for e in normal for o in out[e]}
-        sources = [e for e in normal if e not in has_pred] or normal
-        best: tuple[float, tuple[str, ...]] = (-1.0, ())
-        budget = [20000]
-
-        def walk(e: str, path: tuple[str, ...], length: float) -> None:
-            nonlocal best
-            budget[0] -= 1
-            length += self.net.getEdge(e).getLength()
-            path = (*path, e)
-            nxt = [o for o in out[e] if o not in path]
-            if not nxt or budget[0] <= 0:
-                if length > best[0]:
-                    best = (length, path)
-                return
-            for o in nxt:
-                walk(o, path, length)
-
-        for s in sources:
-            walk(s, (), 0.0)
-        return best[1]
+        return longest_shortest_path(out, {e: self.net.getEdge(e).getLength() for e in normal})
 
     def route_coordinate(self, route: Route, lane: int, s: float) -> float | None:
         """Route coordinate [m] of a point at ``s`` along ``lane``; None when off the route."""
@@ -452,6 +595,7 @@ class Road:
         except ET.ParseError as exc:
             raise NetworkError(f"route file {str(path)!r} is not valid XML: {exc}") from exc
         unknown: set[str] = set()
+        known = self._all_edge_ids()
         for el in root.iter():
             names: list[str] = []
             if el.tag == "route" and "edges" in el.attrib:
@@ -459,12 +603,64 @@ class Road:
             for key in ("from", "to"):
                 if el.tag in ("trip", "flow") and key in el.attrib:
                     names.append(el.attrib[key])
-            unknown.update(n for n in names if n not in self.edge_lanes)
+            unknown.update(n for n in names if n not in known)
         if unknown:
             raise NetworkError(
                 f"route file {str(path)!r} names edges not in {self.path.name}: {sorted(unknown)}"
             )
         return path
+
+
+MAX_ROUTE_SOURCES = 64  # entry edges tried by :func:`longest_shortest_path`
+
+
+def longest_shortest_path(out: dict[str, list[str]], length: dict[str, float]) -> tuple[str, ...]:
+    """The longest (by length, ties by edge ids) of the shortest paths from the graph's
+    sources (edges without predecessors; every edge where there are none) to any edge.
+
+    ``out``: successors of each edge; ``length``: each edge's length [m]. A shortest path
+    never turns back on itself, so it is a plausible trip; at most :data:`MAX_ROUTE_SOURCES`
+    sources (evenly spread over their sorted ids) are tried.
+    """
+    has_pred = {o for succ in out.values() for o in succ}
+    sources = sorted(e for e in out if e not in has_pred) or sorted(out)
+    if len(sources) > MAX_ROUTE_SOURCES:
+        step = len(sources) / MAX_ROUTE_SOURCES
+        sources = [sources[int(k * step)] for k in range(MAX_ROUTE_SOURCES)]
+    best: tuple[float, tuple[str, ...]] = (-1.0, ())
+    for src in sources:
+        dist = {src: length[src]}
+        prev: dict[str, str] = {}
+        heap = [(length[src], src)]
+        while heap:
+            d, e = heapq.heappop(heap)
+            if d > dist[e]:
+                continue
+            for o in out[e]:
+                nd = d + length[o]
+                if nd < dist.get(o, math.inf) - 1e-9:
+                    dist[o], prev[o] = nd, e
+                    heapq.heappush(heap, (nd, o))
+        far = max(sorted(dist), key=lambda e: dist[e])
+        if dist[far] > best[0] + 1e-9:
+            path = [far]
+            while path[-1] in prev:
+                path.append(prev[path[-1]])
+            best = (dist[far], tuple(reversed(path)))
+    return best[1]
+
+
+def wrap(angle: float) -> float:
+    """An angle [rad] wrapped to [-pi, pi)."""
+    return (angle + math.pi) % (2.0 * math.pi) - math.pi
+
+
+def _cross_section(shape: FloatArray, width: float, *, at_end: bool) -> FloatArray:
+    """The two corners (2, 2) of a lane's flat end (``at_end``) or start, ``width`` apart."""
+    p, q = (shape[-1], shape[-2]) if at_end else (shape[0], shape[1])
+    d = p - q if at_end else q - p
+    n = np.array([-d[1], d[0]]) / max(float(np.hypot(d[0], d[1])), 1e-9)
+    return np.array([p + 0.5 * width * n, p - 0.5 * width * n])
 
 
 def _segment_distance(
@@ -492,12 +688,55 @@ def load_road(net_file: str | os.PathLike[str]) -> Road:
 
 
 def _internal_lane_sources(net: sumolib.net.Net) -> dict[str, sumolib.net.lane.Lane]:
-    """Internal (junction) lane id -> the normal lane feeding it."""
+    """Internal (junction) lane id -> the normal lane feeding it (for every part of a
+    multi-part junction path: the normal lane its first part leaves from)."""
     via_from: dict[str, sumolib.net.lane.Lane] = {}
     for edge in net.getEdges(withInternal=False):
         for lane in edge.getLanes():
             for conn in lane.getOutgoing():
-                via = conn.getViaLaneID()
-                if via:
-                    via_from[via] = lane
+                for via in via_chain(net, conn):
+                    via_from.setdefault(via, lane)
     return via_from
+
+
+def via_chain(net: sumolib.net.Net, conn: sumolib.net.connection.Connection) -> list[str]:
+    """The internal lanes, in driving order, that a connection between two normal lanes
+    crosses its junction on (several parts where SUMO splits the path at an internal stop)."""
+    out: list[str] = []
+    via = conn.getViaLaneID()
+    target = conn.getToLane().getID()
+    while via and via not in out and len(out) < 8:
+        out.append(via)
+        try:
+            lane = net.getLane(via)
+        except KeyError:  # sumolib names only lanes it read
+            break
+        nxt = [c for c in lane.getOutgoing() if c.getToLane().getID() == target]
+        via = nxt[0].getViaLaneID() if nxt else ""
+    return out
+
+
+def _depart_time(text: str | None) -> float | None:
+    """A SUMO departure time in seconds ("57600", "57600.5" or "16:00:00"); None otherwise
+    ("now", "triggered", missing)."""
+    if not text:
+        return None
+    try:
+        if ":" in text:
+            parts = [float(p) for p in text.split(":")]
+            return sum(v * 60.0**k for k, v in enumerate(reversed(parts)))
+        return float(text)
+    except ValueError:
+        return None
+
+
+def earliest_departure(route_file: str | os.PathLike[str]) -> float | None:
+    """The earliest departure [s] in a SUMO route file: ``depart`` of vehicles, trips,
+    persons and containers, ``begin`` of flows (None when it has none with a time)."""
+    earliest: float | None = None
+    for _, el in ET.iterparse(route_file, events=("start",)):
+        key = "begin" if el.tag in ("flow", "personFlow", "containerFlow") else "depart"
+        t = _depart_time(el.attrib.get(key))
+        if t is not None and (earliest is None or t < earliest):
+            earliest = t
+    return earliest

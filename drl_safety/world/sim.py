@@ -119,6 +119,8 @@ class Sim:
         """``context_range_m``: radius [m] around the ego within which :meth:`neighbours` sees
         vehicles (the env passes its sensor range)."""
         self.running = False
+        self.preempted = False  # another Sim of this process closed this one's simulation
+        self.begin_s = 0.0  # simulation time at the start [s]
         self.step_length = 0.1
         self.ego_length = 4.6
         self.context_range_m = float(context_range_m)
@@ -134,15 +136,21 @@ class Sim:
         seed: int,
         step_length: float = 0.1,
         extra_args: Sequence[str] = (),
+        begin_s: float = 0.0,
     ) -> None:
-        """Start SUMO on ``net_file`` (teleporting off, collisions kept and reported)."""
+        """Start SUMO on ``net_file`` at ``begin_s`` (teleporting off, collisions kept and
+        reported).
+
+        libsumo allows one simulation per process: a simulation another :class:`Sim` of this
+        process still has open is closed first (that Sim is then :attr:`preempted`, and its
+        env must be reset before it steps again), as gymnasium's ``check_env`` needs.
+        """
         if self.running:
             self.close()
-        if _active:
-            raise SumoError(
-                "another SUMO simulation is running in this process (libsumo allows one); "
-                "close the other env first or use one process per env (AsyncVectorEnv)"
-            )
+        for other in list(_active):
+            other.close()
+            other.preempted = True
+        self.preempted = False
         args = [
             sumo_binary(),
             "-n",
@@ -166,7 +174,7 @@ class Sim:
             "--duration-log.disable",
             "true",
             "--begin",
-            "0",
+            repr(float(begin_s)),
         ]
         if route_files:
             args += ["-r", ",".join(str(p) for p in route_files)]
@@ -180,6 +188,7 @@ class Sim:
         self._vtype_decel.clear()
         self._decel_override.clear()
         self.step_length = float(step_length)
+        self.begin_s = float(begin_s)
 
     def close(self) -> None:
         """End the simulation. Idempotent."""
@@ -227,14 +236,19 @@ class Sim:
         libsumo.vehicletype.setLength(EGO_TYPE, length)
         libsumo.vehicletype.setWidth(EGO_TYPE, width)
         libsumo.vehicletype.setColor(EGO_TYPE, (30, 90, 255, 255))
-        libsumo.vehicle.add(
-            EGO_ID,
-            "ego_route",
-            typeID=EGO_TYPE,
-            departLane=str(lane),
-            departPos="base",
-            departSpeed=f"{max(speed, 0.0):.6f}",
-        )
+        try:
+            libsumo.vehicle.add(
+                EGO_ID,
+                "ego_route",
+                typeID=EGO_TYPE,
+                departLane=str(lane),
+                departPos="base",
+                departSpeed=f"{max(speed, 0.0):.6f}",
+            )
+        except libsumo.TraCIException as exc:
+            raise SumoError(
+                f"SUMO refused the ego on lane {lane} of edge {edges[0]!r}: {exc}"
+            ) from exc
         self.ego_length = length
         if not sumo_driven:
             libsumo.vehicle.setSpeedMode(EGO_ID, 0)
