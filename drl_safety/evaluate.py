@@ -52,14 +52,65 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--net", default="train_circuit", help="builtin network name or .net.xml path")
     p.add_argument("--route-file", type=Path, default=None, help="SUMO route file (traffic)")
-    p.add_argument("--ego-route", default=None, help="comma-separated edge ids of the ego route")
-    p.add_argument("--ego-lane", type=int, default=0, help="start lane index (0 = rightmost)")
+    p.add_argument(
+        "--additional",
+        type=Path,
+        action="append",
+        default=[],
+        help="SUMO additional file (e.g. the vTypes a route file uses); repeatable",
+    )
+    p.add_argument(
+        "--begin-s",
+        type=float,
+        default=None,
+        help="simulation start [s] (default: the route file's earliest departure, else 0)",
+    )
+    p.add_argument(
+        "--ego-route",
+        default=None,
+        help="edge ids of the ego route, separated by commas or spaces; ids starting with '-' "
+        "(OpenStreetMap's) work as --ego-route=-1#0,2#1 or --ego-route -1#0,2#1",
+    )
+    p.add_argument(
+        "--ego-lane",
+        type=int,
+        default=None,
+        help="start lane: SUMO's lane index (0 = rightmost, sidewalks counted; default: the "
+        "rightmost lane a passenger car may use)",
+    )
     p.add_argument("--ego-speed", type=float, default=0.0, help="start speed [m/s]")
     p.add_argument("--episodes", type=int, default=1)
     p.add_argument("--max-steps", type=int, default=1000, help="time limit per episode [steps]")
     p.add_argument("--seed", type=int, default=0, help="seed of the first episode")
     p.add_argument("--out", type=Path, default=None, help="CSV with one row per episode")
     return p
+
+
+#: Options whose value may start with "-" (OpenStreetMap edge ids such as "-173169611#0").
+DASH_VALUE_OPTIONS = ("--ego-route",)
+
+
+def parse_edge_list(text: str) -> list[str]:
+    """Edge ids separated by commas and/or whitespace."""
+    return [e for e in text.replace(",", " ").split() if e]
+
+
+def join_dash_values(argv: Sequence[str], options: Sequence[str] = DASH_VALUE_OPTIONS) -> list[str]:
+    """``argv`` with ``OPT VALUE`` written ``OPT=VALUE`` for the ``options`` whose next token
+    starts with "-": argparse would take such a value (an OSM edge id) for an option."""
+    out: list[str] = []
+    tokens = list(argv)
+    i = 0
+    while i < len(tokens):
+        tok = tokens[i]
+        nxt = tokens[i + 1] if i + 1 < len(tokens) else ""
+        if tok in options and nxt.startswith("-") and not nxt.startswith("--"):
+            out.append(f"{tok}={nxt}")
+            i += 2
+            continue
+        out.append(tok)
+        i += 1
+    return out
 
 
 def evaluate(args: argparse.Namespace) -> pd.DataFrame:
@@ -70,8 +121,10 @@ def evaluate(args: argparse.Namespace) -> pd.DataFrame:
     env = SumoDrivingEnv(
         net_file=args.net,
         route_file=args.route_file,
-        ego_route=None if args.ego_route is None else args.ego_route.split(","),
+        ego_route=None if args.ego_route is None else parse_edge_list(args.ego_route),
         ego_lane=args.ego_lane,
+        begin_s=args.begin_s,
+        sumo_args=("-a", ",".join(str(a) for a in args.additional)) if args.additional else (),
         ego_speed=args.ego_speed,
         max_steps=args.max_steps,
         ego_driver="sumo" if getattr(controller, "requires_sumo_driver", False) else "python",
@@ -89,7 +142,7 @@ def evaluate(args: argparse.Namespace) -> pd.DataFrame:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point; returns the exit code."""
-    args = build_parser().parse_args(argv)
+    args = build_parser().parse_args(join_dash_values(sys.argv[1:] if argv is None else argv))
     try:
         table = evaluate(args)
     except (DrlSafetyError, ValueError) as err:

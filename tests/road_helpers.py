@@ -2,7 +2,12 @@
 
 from __future__ import annotations
 
+import subprocess
+from pathlib import Path
+
 import sumolib
+
+from drl_safety.world.road_networks import netconvert_binary
 
 
 def follow_loop(net: sumolib.net.Net, start: str) -> list[str]:
@@ -17,3 +22,70 @@ def follow_loop(net: sumolib.net.Net, start: str) -> list[str]:
             return seen
         seen.append(edge.getID())
     raise AssertionError(f"loop from {start} does not close: {seen}")
+
+
+def build_city(out_dir: Path) -> Path:
+    """A small OpenStreetMap-like town built with netconvert: a 3 x 3 grid of two-way streets
+    100 m apart (ids ``k#0`` one way and ``-k#0`` the other, as OSM's), its middle row bent so
+    lanes meet at angles, two car lanes per direction on the horizontal streets and one on the
+    vertical ones, guessed sidewalks (lane 0 of every street), traffic lights at the
+    four-way junctions, and turnarounds at every junction (netconvert's default)."""
+    out_dir.mkdir(parents=True, exist_ok=True)
+    pos = {
+        (i, j): (100.0 * i, 100.0 * j + (12.0 if j == 1 and i == 1 else 0.0))
+        for i in range(3)
+        for j in range(3)
+    }
+    nodes = "".join(f'<node id="n{i}{j}" x="{x}" y="{y}"/>' for (i, j), (x, y) in pos.items())
+    edges = []
+    k = 1
+    for i, j in sorted(pos):
+        for di, dj in ((1, 0), (0, 1)):
+            if (i + di, j + dj) not in pos:
+                continue
+            lanes = 2 if dj == 0 else 1
+            a, b = f"n{i}{j}", f"n{i + di}{j + dj}"
+            edges.append(f'<edge id="{k}#0" from="{a}" to="{b}" numLanes="{lanes}" speed="13.89"/>')
+            edges.append(
+                f'<edge id="-{k}#0" from="{b}" to="{a}" numLanes="{lanes}" speed="13.89"/>'
+            )
+            k += 1
+    (out_dir / "city.nod.xml").write_text(f"<nodes>{nodes}</nodes>")
+    (out_dir / "city.edg.xml").write_text(f"<edges>{''.join(edges)}</edges>")
+    net = out_dir / "city.net.xml"
+    subprocess.run(
+        [
+            str(netconvert_binary()),
+            "--node-files", "city.nod.xml",
+            "--edge-files", "city.edg.xml",
+            "--sidewalks.guess", "true",
+            "--tls.guess", "true",
+            "--output-file", net.name,
+        ],
+        cwd=out_dir, check=True, capture_output=True,
+    )  # fmt: skip
+    return net
+
+
+def write_trips(
+    path: Path, net: Path, *, begin_s: float, count: int, seed: int = 0, spacing_s: float = 2.0
+) -> Path:
+    """A route file of ``count`` car trips between random edges of ``net`` (SUMO routes them),
+    departing every ``spacing_s`` seconds from ``begin_s`` on."""
+    import random
+
+    rng = random.Random(seed)
+    road_edges = sorted(
+        e.getID()
+        for e in sumolib.net.readNet(str(net)).getEdges()
+        if any(ln.allows("passenger") for ln in e.getLanes())
+    )
+    trips = []
+    for k in range(count):
+        a, b = rng.sample(road_edges, 2)
+        trips.append(
+            f'<trip id="t{k}" depart="{begin_s + spacing_s * k:.1f}" from="{a}" to="{b}" '
+            f'departLane="best"/>'
+        )
+    path.write_text(f"<routes>{''.join(trips)}</routes>")
+    return path

@@ -155,6 +155,7 @@ def make_env_for(scenario: Scenario, controller: Controller) -> SumoDrivingEnv:
         ego_route=scenario.ego_route,
         ego_lane=ego.lane,
         ego_speed=ego.speed_mps,
+        begin_s=scenario.begin_s,
         ego_start_pos_m=ego.start_pos_m,
         ego_lateral_offset_m=ego.lateral_offset_m,
         random_start=ego.random_start,

@@ -17,6 +17,8 @@ Schema (units in the key names; ``scenarios/*.toml`` are worked examples)::
     description = "..."               # optional
     net = "highway"                   # required: builtin network name or path to a .net.xml
     routes = "extra.rou.xml"          # optional: a SUMO route file
+    begin_s = 57600.0                 # optional simulation start [s]; none: the earliest
+                                      # departure in routes, else 0
     duration_s = 60.0                 # required: episode length [s] (time limit)
     step_length_s = 0.1               # optional [s]
     ego_route = ["h0", "h1", "h2"]    # optional edge ids; a route whose last edge leads to its
@@ -24,7 +26,8 @@ Schema (units in the key names; ``scenarios/*.toml`` are worked examples)::
     seeds = 20                        # optional: a count (seeds 0..N-1) or a list of ints
 
     [ego]                             # optional
-    lane = 1                          # lane index, 0 = rightmost
+    lane = 1                          # SUMO lane index, 0 = rightmost (sidewalks counted);
+                                      # none: the rightmost lane a passenger car may use
     speed_mps = 20.0                  # start speed [m/s]
     start_pos_m = 50.0                # route coordinate of the ego's rear bumper [m]
     lateral_offset_m = 0.0            # start offset from the lane centre, left positive [m]
@@ -85,7 +88,7 @@ from drl_safety.controllers.shield import ShieldConfig
 from drl_safety.errors import ConfigError, DrlSafetyError
 from drl_safety.experiments import ranges as rg
 from drl_safety.world import events as ev
-from drl_safety.world.road import load_road
+from drl_safety.world.road import EGO_VCLASS, load_road
 from drl_safety.world.road_networks import BUILTIN_NETS, resolve_net
 from drl_safety.world.traffic import TrafficSpec, VType
 from drl_safety.world.vehicle import VehicleParams
@@ -109,7 +112,12 @@ _CONTROLLER_KEYS = (*_WEIGHT_KEYS, "apf", "tracking", "adaptive", "shield")
 class EgoConfig(Config):
     """Start of the ego car (the ``[ego]`` table)."""
 
-    lane: int = param(0, ge=0, help="lane index on the first route edge, 0 = rightmost")
+    lane: int | None = param(
+        None,
+        ge=0,
+        help="SUMO's lane index on the first route edge (0 = rightmost, sidewalks counted); "
+        "none: the rightmost lane that allows a passenger car",
+    )
     speed_mps: float = param(0.0, ge=0.0, le=70.0, unit="m/s", help="start speed")
     start_pos_m: float = param(
         0.0,
@@ -154,6 +162,9 @@ class ScenarioFile(Config):
     duration_s: float = param(gt=0.0, le=MAX_DURATION_S, unit="s", help="episode length")
     description: str = param("", help="free text")
     routes: str = param("", help="a SUMO route file (scenario-relative path)")
+    begin_s: float | None = param(
+        None, ge=0.0, unit="s", help="simulation start; none: the routes' earliest departure"
+    )
     step_length_s: float = param(0.1, gt=0.0, le=1.0, unit="s", help="simulation step")
     ego_route: tuple[str, ...] | None = param(None, help="edge ids; none: the env's default")
     seeds: int | tuple[int, ...] = param(
@@ -225,6 +236,7 @@ class Scenario:
     placement: ev.EgoPlacement | None
     ranges: tuple[rg.ValueRange, ...] = ()
     document: Mapping[str, Any] | None = None
+    begin_s: float | None = None  # simulation start [s]; None: the env's default
 
     def for_seed(self, seed: int) -> Scenario:
         """The scenario of episode ``seed``: itself without ranges, else with every range
@@ -306,7 +318,10 @@ def _placement(
 ) -> ev.EgoPlacement:
     """The ego's start on its route, in the env's route coordinates (drl_safety.world.road)."""
     road = load_road(net_file)
-    r = road.make_route(route)
+    try:
+        r = road.make_route(route)
+    except DrlSafetyError as err:
+        raise ConfigError(source, "ego_route", list(route), str(err)) from None
     ego_length = VehicleParams().length
     limit = r.length if r.closed else r.length - ego_length
     if ego.start_pos_m >= limit:
@@ -323,7 +338,7 @@ def _placement(
         edge_lengths_m=tuple(float(road.net.getEdge(e).getLength()) for e in route),
         route_length_m=r.length,
         loop=r.closed,
-        lane=ego.lane,
+        lane=0 if ego.lane is None else ego.lane,
         start_pos_m=ego.start_pos_m,
         ego_length_m=ego_length,
     )
@@ -331,16 +346,32 @@ def _placement(
 
 def _check_ego(
     source: str, ego: EgoConfig, net: sumolib.net.Net, route: tuple[str, ...] | None
-) -> None:
-    """The ``[ego]`` start checked against the first route edge (when there is a route)."""
+) -> EgoConfig:
+    """The ``[ego]`` start checked against the first route edge (when there is a route): the
+    lane exists and allows the ego (a passenger car); without a lane, the rightmost that does.
+    Returns the start with its lane resolved (unchanged without a route)."""
     if route is None:
-        return
+        return ego
     edge = net.getEdge(route[0])
-    if ego.lane >= edge.getLaneNumber():
+    lanes = edge.getLanes()
+    ok = [ln.getIndex() for ln in lanes if ln.allows(EGO_VCLASS)]
+    if ego.lane is not None and ego.lane >= len(lanes):
+        raise ConfigError(source, "ego.lane", ego.lane, f"edge {route[0]!r} has {len(lanes)} lanes")
+    if ego.lane is not None and ego.lane not in ok:
+        lane = lanes[ego.lane]
         raise ConfigError(
-            source, "ego.lane", ego.lane, f"edge {route[0]!r} has {edge.getLaneNumber()} lanes"
+            source,
+            "ego.lane",
+            ego.lane,
+            f"lane {lane.getID()!r} of edge {route[0]!r} allows only "
+            f"{sorted(lane.getPermissions())}, not the ego's {EGO_VCLASS!r}; lanes that do: {ok}",
         )
-    half_width = 0.5 * edge.getLane(ego.lane).getWidth()
+    if not ok:
+        raise ConfigError(
+            source, "ego_route", list(route), f"edge {route[0]!r} has no lane for {EGO_VCLASS!r}"
+        )
+    index = ok[0] if ego.lane is None else ego.lane
+    half_width = 0.5 * edge.getLane(index).getWidth()
     if abs(ego.lateral_offset_m) > half_width:
         raise ConfigError(
             source,
@@ -348,6 +379,7 @@ def _check_ego(
             ego.lateral_offset_m,
             f"must be within the start lane's half width ({half_width:.2f} m)",
         )
+    return dataclasses.replace(ego, lane=index)
 
 
 def _vtypes(source: str, tables: Any) -> tuple[VType, ...]:
@@ -475,10 +507,10 @@ def _parse_concrete(data: Mapping[str, Any], source: Path) -> Scenario:
     route_file = _resolve_file(src, "routes", doc.routes, base) if doc.routes else None
     if doc.ego_route is not None:
         _check_route(src, "ego_route", net, doc.ego_route)
-    _check_ego(src, doc.ego, net, doc.ego_route)
+    ego = _check_ego(src, doc.ego, net, doc.ego_route)
     placement = None
-    if doc.ego_route is not None and not doc.ego.random_start:
-        placement = _placement(src, net_file, doc.ego_route, doc.ego)
+    if doc.ego_route is not None and not ego.random_start:
+        placement = _placement(src, net_file, doc.ego_route, ego)
     traffic = None if doc.traffic is None else _traffic(src, doc.traffic)
     events = tuple(_event(src, i, t, net, placement) for i, t in enumerate(doc.events))
     return Scenario(
@@ -490,12 +522,13 @@ def _parse_concrete(data: Mapping[str, Any], source: Path) -> Scenario:
         duration_s=doc.duration_s,
         step_length_s=doc.step_length_s,
         ego_route=doc.ego_route,
-        ego=doc.ego,
+        ego=ego,
         traffic=traffic,
         events=events,
         controller=_controller(src, doc.controller),
         seeds=doc.seed_list,
         placement=placement,
+        begin_s=doc.begin_s,
     )
 
 

@@ -30,6 +30,8 @@ from drl_safety.world.geometry import FloatArray
 LANE_CELL_M = 8.0  # grid cell of the lane-segment index [m]
 BOUNDARY_CELL_M = 25.0  # grid cell of the boundary-segment index [m]
 HINT_EDGE_MARGIN_M = 0.3  # the projection fast path is not used this close to a lane edge [m]
+KINK_RAD = math.radians(10.0)  # a lane centreline turning more at a vertex has a kink there
+KINK_BLEND_M = 4.0  # the heading turns linearly over this length [m] centred on a kink
 
 
 @dataclass(frozen=True, slots=True)
@@ -213,6 +215,7 @@ class Road:
         self.seg_lane = np.concatenate(seg_lane)
         self.seg_s = np.concatenate(seg_s)
         self.seg_heading = np.arctan2(self.seg_d[:, 1], self.seg_d[:, 0])
+        self._find_kinks()
         self.seg_mid = self.seg_a + 0.5 * self.seg_d
         # plain-float copies for the per-step fast path of ``project``
         self._seg_rows = list(
@@ -229,6 +232,41 @@ class Road:
                 strict=True,
             )
         )
+
+    def _find_kinks(self) -> None:
+        """Per segment: the turn [rad] at its start and end vertex where that is a kink (more
+        than :data:`KINK_RAD`; SUMO's internal lanes have them), else 0, and the blend length
+        on each side. :meth:`project` turns the heading smoothly through kinks."""
+        n = self.seg_a.shape[0]
+        same = self.seg_lane[1:] == self.seg_lane[:-1]
+        turn = np.zeros(n + 1)
+        turn[1:n] = np.where(
+            same, (np.diff(self.seg_heading) + math.pi) % (2.0 * math.pi) - math.pi, 0.0
+        )
+        turn[np.abs(turn) <= KINK_RAD] = 0.0
+        # blend half-length at each vertex: at most half of either adjacent segment
+        half = np.zeros(n + 1)
+        half[1:n] = np.minimum(
+            np.minimum(self.seg_len[1:], self.seg_len[:-1]) / 2.0, KINK_BLEND_M / 2.0
+        )
+        self._kink_in = turn[:n].tolist()  # at each segment's start vertex
+        self._kink_out = turn[1:].tolist()  # at its end vertex
+        self._kink_half_in = half[:n].tolist()
+        self._kink_half_out = half[1:].tolist()
+        self._kinked = ((turn[:n] != 0.0) | (turn[1:] != 0.0)).tolist()
+
+    def _heading(self, seg: int, along: float, heading: float) -> float:
+        """The lane heading [rad] ``along`` metres into segment ``seg``: the segment's, turned
+        linearly through a kink at either end (continuous along the lane)."""
+        if not self._kinked[seg]:
+            return heading
+        h_in, h_out = self._kink_half_in[seg], self._kink_half_out[seg]
+        rest = float(self.seg_len[seg]) - along
+        if h_in > 0.0 and along < h_in and self._kink_in[seg] != 0.0:
+            return heading - self._kink_in[seg] * 0.5 * (1.0 - along / h_in)
+        if h_out > 0.0 and rest < h_out and self._kink_out[seg] != 0.0:
+            return heading + self._kink_out[seg] * 0.5 * (1.0 - rest / h_out)
+        return heading
 
     def _build_area(self, net: sumolib.net.Net) -> None:
         """The drivable area: lane polygons, the wedges at angled lane joints, junctions."""
@@ -386,6 +424,8 @@ class Road:
                 # away from the lane's edges: there, adjacent centrelines (offset polylines,
                 # not exactly parallel in curves) can be nearer, so search
                 if abs(lateral) <= self._lane_half[lane] - HINT_EDGE_MARGIN_M:
+                    if self._kinked[k]:
+                        head = self._heading(k, t * ln, head)
                     return LanePoint(lane, s0 + t * ln, lateral, head, k)
         cand = self._lane_candidates(x, y)
         if lanes is not None:
@@ -408,9 +448,10 @@ class Road:
         ln = self.seg_len[seg]
         lateral = (dx * py[k] - dy * px[k]) / ln  # cross(d, p) / |d|: left positive
         s = self.seg_s[seg] + float(t[k]) * ln
-        return LanePoint(
-            int(self.seg_lane[seg]), float(s), float(lateral), float(self.seg_heading[seg]), seg
-        )
+        heading = float(self.seg_heading[seg])
+        if self._kinked[seg]:
+            heading = self._heading(seg, float(t[k]) * ln, heading)
+        return LanePoint(int(self.seg_lane[seg]), float(s), float(lateral), heading, seg)
 
     def _lane_mask(self, lanes: frozenset[int]) -> tuple[NDArray[np.bool_], NDArray[np.intp]]:
         """A lane set as a boolean mask over the lanes and the indices of its segments."""
@@ -471,7 +512,8 @@ class Road:
                     f"ego route is not connected: its first gap is after edge {k}: {a!r} does not "
                     f"lead to {b!r} (for {self.vclass!r}); {a!r} leads to {nxt}"
                 )
-        closed = len(edges) >= 1 and self._connected(edges[-1], edges[0])
+        # a loop: the last edge leads on to the first (a turnaround there does not count)
+        closed = edges[0] in self._successors(edges[-1], u_turns=False)
         edge_start: dict[str, float] = {}
         via_start: dict[str, float] = {}
         lanes: set[int] = set()
