@@ -155,6 +155,7 @@ class Road:
                 shapes.append(shape)
         self.lanes = tuple(lanes)
         self.lane_shapes = tuple(shapes)
+        self._link_paths(net)
         self._build_segments(shapes)
         self._lane_half = [0.5 * ln.width for ln in lanes]
         self.max_half_width = max(ln.width for ln in lanes) / 2.0
@@ -234,39 +235,90 @@ class Road:
         )
 
     def _find_kinks(self) -> None:
-        """Per segment: the turn [rad] at its start and end vertex where that is a kink (more
-        than :data:`KINK_RAD`; SUMO's internal lanes have them), else 0, and the blend length
-        on each side. :meth:`project` turns the heading smoothly through kinks."""
-        n = self.seg_a.shape[0]
+        """Mark the lanes whose centreline turns by more than :data:`KINK_RAD` at a vertex,
+        or (internal lanes) where they join the lane before or after them in their junction
+        path; along them :meth:`project` gives the heading of the chord over
+        :data:`KINK_BLEND_M` around the point, which turns smoothly, across such joints too."""
         same = self.seg_lane[1:] == self.seg_lane[:-1]
-        turn = np.zeros(n + 1)
-        turn[1:n] = np.where(
+        turn = np.where(
             same, (np.diff(self.seg_heading) + math.pi) % (2.0 * math.pi) - math.pi, 0.0
         )
-        turn[np.abs(turn) <= KINK_RAD] = 0.0
-        # blend half-length at each vertex: at most half of either adjacent segment
-        half = np.zeros(n + 1)
-        half[1:n] = np.minimum(
-            np.minimum(self.seg_len[1:], self.seg_len[:-1]) / 2.0, KINK_BLEND_M / 2.0
-        )
-        self._kink_in = turn[:n].tolist()  # at each segment's start vertex
-        self._kink_out = turn[1:].tolist()  # at its end vertex
-        self._kink_half_in = half[:n].tolist()
-        self._kink_half_out = half[1:].tolist()
-        self._kinked = ((turn[:n] != 0.0) | (turn[1:] != 0.0)).tolist()
+        kinked = set(self.seg_lane[1:][np.abs(turn) > KINK_RAD].tolist())
+        for k, nxt in self._path_next.items():
+            a, b = self.lane_shapes[k], self.lane_shapes[nxt]
+            ha = math.atan2(a[-1, 1] - a[-2, 1], a[-1, 0] - a[-2, 0])
+            hb = math.atan2(b[1, 1] - b[0, 1], b[1, 0] - b[0, 0])
+            if abs(wrap(hb - ha)) > KINK_RAD:
+                kinked.update(x for x in (k, nxt) if self.lanes[x].internal)
+        # the internal lanes before and after a kinked one on its path blend with it too
+        for k in list(kinked):
+            kinked.update(
+                x
+                for x in (self._path_prev.get(k), self._path_next.get(k))
+                if x is not None and self.lanes[x].internal
+            )
+        self._kinked = [int(k) in kinked for k in self.seg_lane.tolist()]
+        self._lane_cum: dict[int, FloatArray] = {}
+
+    def _link_paths(self, net: sumolib.net.Net) -> None:
+        """The lane before and after each internal lane along its junction path."""
+        self._path_next: dict[int, int] = {}
+        self._path_prev: dict[int, int] = {}
+        for info in self.lanes:
+            if info.internal:
+                continue
+            for conn in net.getLane(info.lane_id).getOutgoing():
+                ids = [info.lane_id, *via_chain(net, conn), conn.getToLane().getID()]
+                idx = [self.lane_index.get(x) for x in ids]
+                for u, v in itertools.pairwise(idx):
+                    if u is not None and v is not None:
+                        if self.lanes[u].internal:
+                            self._path_next[u] = v
+                        if self.lanes[v].internal:
+                            self._path_prev[v] = u
+
+    def _point_at(self, lane: int, s: float) -> FloatArray:
+        """The point at arc length ``s`` along a lane's centreline, continued into the lane
+        before (``s < 0``) or after it on an internal lane's path, else clamped."""
+        total = self._lane_total(lane)
+        if s < 0.0 and lane in self._path_prev:
+            prev = self._path_prev[lane]
+            return self._point_at_clamped(prev, self._lane_total(prev) + s)
+        if s > total and lane in self._path_next:
+            return self._point_at_clamped(self._path_next[lane], s - total)
+        return self._point_at_clamped(lane, s)
+
+    def _lane_cumulative(self, lane: int) -> FloatArray:
+        """Arc length [m] at each shape point of a lane (cached)."""
+        cum = self._lane_cum.get(lane)
+        if cum is None:
+            d = np.diff(self.lane_shapes[lane], axis=0)
+            cum = self._lane_cum[lane] = np.concatenate([[0.0], np.cumsum(np.hypot(*d.T))])
+        return cum
+
+    def _lane_total(self, lane: int) -> float:
+        return float(self._lane_cumulative(lane)[-1])
+
+    def _point_at_clamped(self, lane: int, s: float) -> FloatArray:
+        cum = self._lane_cumulative(lane)
+        shp = self.lane_shapes[lane]
+        s = min(max(s, 0.0), float(cum[-1]))
+        i = min(int(np.searchsorted(cum, s, side="right")) - 1, len(cum) - 2)
+        f = (s - cum[i]) / max(cum[i + 1] - cum[i], 1e-12)
+        return shp[i] + f * (shp[i + 1] - shp[i])
 
     def _heading(self, seg: int, along: float, heading: float) -> float:
-        """The lane heading [rad] ``along`` metres into segment ``seg``: the segment's, turned
-        linearly through a kink at either end (continuous along the lane)."""
+        """The lane heading [rad] ``along`` metres into segment ``seg``: on a kinked lane the
+        direction of the chord over :data:`KINK_BLEND_M` centred on the point (one-sided at
+        the lane's ends), else the segment's."""
         if not self._kinked[seg]:
             return heading
-        h_in, h_out = self._kink_half_in[seg], self._kink_half_out[seg]
-        rest = float(self.seg_len[seg]) - along
-        if h_in > 0.0 and along < h_in and self._kink_in[seg] != 0.0:
-            return heading - self._kink_in[seg] * 0.5 * (1.0 - along / h_in)
-        if h_out > 0.0 and rest < h_out and self._kink_out[seg] != 0.0:
-            return heading + self._kink_out[seg] * 0.5 * (1.0 - rest / h_out)
-        return heading
+        lane = int(self.seg_lane[seg])
+        s = float(self.seg_s[seg]) + along
+        d = self._point_at(lane, s + 0.5 * KINK_BLEND_M) - self._point_at(
+            lane, s - 0.5 * KINK_BLEND_M
+        )
+        return math.atan2(float(d[1]), float(d[0]))
 
     def _build_area(self, net: sumolib.net.Net) -> None:
         """The drivable area: lane polygons, the wedges at angled lane joints, junctions."""

@@ -1,0 +1,281 @@
+"""Real-map behaviour on a purpose-built OpenStreetMap-like town (tests/road_helpers.build_city):
+sidewalks, traffic lights, angled joints, OSM-style edge ids, turnarounds, late departures."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from gymnasium.utils.env_checker import check_env
+from road_helpers import build_city, write_trips
+
+import drl_safety
+from drl_safety import evaluate
+from drl_safety.controllers.config import TrackingConfig
+from drl_safety.controllers.tracking import TrackingController
+from drl_safety.env.driving_env import SumoDrivingEnv
+from drl_safety.errors import ConfigError, RouteError, SumoError
+from drl_safety.experiments.scenario import parse_scenario
+from drl_safety.world import sim as sim_module
+from drl_safety.world.events import RampFlow
+from drl_safety.world.road import Road, earliest_departure, load_road, longest_shortest_path
+
+pytestmark = pytest.mark.sumo
+
+LEFT_TURN = ["3#0", "9#0", "10#0"]  # east, left (north) at a traffic light, right (east)
+
+
+@pytest.fixture(scope="module")
+def city(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    return build_city(tmp_path_factory.mktemp("city"))
+
+
+@pytest.fixture(scope="module")
+def road(city: Path) -> Road:
+    return load_road(city)
+
+
+@pytest.fixture(scope="module")
+def late_trips(city: Path) -> Path:
+    return write_trips(city.with_name("late.rou.xml"), city, begin_s=57600.0, count=150)
+
+
+# ------------------------------------------------------------------------------- the road
+def test_only_lanes_for_cars_are_road(road: Road) -> None:
+    net = road.net
+    assert all(net.getLane(ln.lane_id).allows("passenger") for ln in road.lanes)
+    sidewalk = net.getEdge("2#0").getLanes()[0]
+    assert sidewalk.getPermissions() == {"pedestrian"}
+    assert sidewalk.getID() not in road.lane_index
+    x, y = sidewalk.getShape()[0]
+    x, y = x + 0.0, y + 30.0  # 30 m along the (northbound) sidewalk
+    assert not road.on_road(x, y)
+    # the only car lane of 2#0 is the whole carriageway: trackPos 0 at its centre
+    car = road.lanes[road.lane_index["2#0_1"]]
+    assert (car.index, car.sumo_index) == (0, 1)
+    assert car.centre_offset == 0.0 and car.half_width == pytest.approx(car.width / 2.0)
+
+
+def test_heading_is_continuous_through_junctions(road: Road) -> None:
+    """Along each junction path of the route (its internal lanes, one after the other), the
+    reference heading turns in small steps: no jump at a kink or where two parts meet."""
+    route = road.make_route(LEFT_TURN)
+    for chain in road._via_chains("3#0", "9#0") + road._via_chains("9#0", "10#0"):
+        headings = []
+        for via in chain:
+            k = road.lane_index[via]
+            for s0 in np.arange(0.05, road.lanes[k].length, 0.1):
+                x, y, _ = road.lane_pose(k, s0)
+                headings.append(road.project(x, y, -1, route.lanes).heading)
+        steps = np.abs(np.angle(np.exp(1j * np.diff(headings))))
+        assert steps.max() < 0.06, f"{chain}: heading jumps by {steps.max():.2f} rad"
+
+
+def test_no_wedge_gaps_at_lane_joints(road: Road) -> None:
+    """Where one lane ends and the next begins at an angle, the outer corner is road."""
+    checked = 0
+    for a, info in enumerate(road.lanes):
+        lane = road.net.getLane(info.lane_id)
+        for conn in lane.getOutgoing():
+            b = road.lane_index.get(conn.getViaLaneID() or conn.getToLane().getID())
+            if b is None:
+                continue
+            sa, sb = road.lane_shapes[a], road.lane_shapes[b]
+            if math.dist(sa[-1], sb[0]) > 0.01:
+                continue
+            ha = math.atan2(*(sa[-1] - sa[-2])[::-1])
+            hb = math.atan2(*(sb[1] - sb[0])[::-1])
+            turn = math.remainder(hb - ha, 2 * math.pi)
+            if abs(turn) < math.radians(5):
+                continue
+            # the outer side of the turn: right of a left turn, left of a right turn
+            side = -1.0 if turn > 0 else 1.0
+            r = 0.45 * info.width
+            pa = sa[-1] + side * r * np.array([-math.sin(ha), math.cos(ha)])
+            pb = sb[0] + side * r * np.array([-math.sin(hb), math.cos(hb)])
+            mid = 0.5 * (pa + pb)
+            assert road.on_road(*mid), f"gap at the joint {info.lane_id} -> {road.lanes[b].lane_id}"
+            checked += 1
+    assert checked > 10
+
+
+def test_default_route_is_a_trip_without_u_turns(road: Road) -> None:
+    route = road.make_route(None)
+    assert len(route.edges) >= 3 and not route.closed
+    for a, b in zip(route.edges, route.edges[1:], strict=False):
+        ea, eb = road.net.getEdge(a), road.net.getEdge(b)
+        assert ea.getFromNode() is not eb.getToNode(), f"U-turn {a} -> {b}"
+
+
+def test_route_with_a_gap_names_it(road: Road) -> None:
+    with pytest.raises(
+        RouteError, match=r"first gap is after edge 1: '9#0' does not lead to '4#0'"
+    ):
+        road.make_route(["3#0", "9#0", "4#0"])
+
+
+def test_longest_shortest_path_by_hand() -> None:
+    # a -> b -> d (10 + 1 + 1), a -> c -> d (10 + 5 + 1): the shortest to d goes by b; the
+    # farthest edge from the only source a is c (15) ... d by b is 12, so the trip is a, c
+    out = {"a": ["b", "c"], "b": ["d"], "c": ["d"], "d": []}
+    length = {"a": 10.0, "b": 1.0, "c": 5.0, "d": 1.0}
+    assert longest_shortest_path(out, length) == ("a", "c")
+
+
+def test_earliest_departure(tmp_path: Path) -> None:
+    path = tmp_path / "r.rou.xml"
+    path.write_text(
+        '<routes><vehicle id="v" depart="58000.5" route="r"/><trip id="t" depart="16:10:00"/>'
+        '<flow id="f" begin="16:00:00" end="17:00:00"/><person id="p" depart="triggered"/>'
+        "</routes>"
+    )
+    assert earliest_departure(path) == 57600.0
+    path.write_text('<routes><vType id="x"/></routes>')
+    assert earliest_departure(path) is None
+
+
+# ------------------------------------------------------------------------------- the start
+def test_default_start_lane_is_the_rightmost_car_lane(city: Path, env_factory) -> None:
+    env = env_factory(city, ego_route=["1#0", "6#0"], ego_start_pos_m=20.0, ego_speed=5.0)
+    _, info = env.reset(seed=0)
+    assert info["lane_index"] == 1 and info["edge_id"] == "1#0"
+    obs, *_ = env.step(np.zeros(2))
+    assert abs(obs["trackPos"][0] + 0.5) < 0.02  # right lane of two: half way to the right edge
+
+
+def test_requested_sidewalk_is_an_error_before_sumo_starts(city: Path) -> None:
+    with pytest.raises(ConfigError, match=r"'1#0_0' of edge '1#0' allows only \['pedestrian'\]"):
+        SumoDrivingEnv(city, ego_route=["1#0"], ego_lane=0)
+    assert not sim_module._active
+
+
+def test_track_pos_and_right_ray_ignore_the_sidewalk(city: Path, env_factory) -> None:
+    env = env_factory(city, ego_route=["2#0", "4#0"], ego_start_pos_m=30.0, ego_speed=5.0)
+    env.reset(seed=0)
+    obs, *_ = env.step(np.zeros(2))
+    assert abs(obs["trackPos"][0]) < 0.02
+    # the -45 degree ray meets the car lane's right edge, 1.6 m to the side
+    assert obs["track"][0] == pytest.approx(1.6 / math.sin(math.radians(45.0)), abs=0.05)
+
+
+def test_random_starts_are_on_car_lanes(city: Path, road: Road, env_factory) -> None:
+    env = env_factory(city, random_start=True, ego_speed=5.0, max_steps=5)
+    for seed in range(20):
+        _, info = env.reset(seed=seed)
+        lane = road.net.getEdge(info["edge_id"]).getLanes()[info["lane_index"]]
+        assert lane.allows("passenger"), (seed, lane.getID())
+
+
+def test_a_failed_reset_leaves_no_simulation_open(city: Path, env_factory, tmp_path) -> None:
+    # fails after SUMO started: a scripted event names an edge that does not exist
+    env = env_factory(city, ego_route=["1#0"], events=[RampFlow(route=("nowhere",))])
+    with pytest.raises(Exception, match="nowhere"):
+        env.reset(seed=0)
+    assert not sim_module._active and not env.sim.running
+    # SUMO refuses to start: a vehicle of an undefined type
+    bad = tmp_path / "bad.rou.xml"
+    bad.write_text('<routes><trip id="t" type="nope" depart="0" from="1#0" to="6#0"/></routes>')
+    with pytest.raises(SumoError):
+        env_factory(city, ego_route=["1#0"], route_file=bad).reset(seed=0)
+    assert not sim_module._active
+    env_factory(city, ego_route=["1#0", "6#0"]).reset(seed=0)  # the process is still usable
+
+
+def test_a_second_env_takes_over_and_the_first_says_so(city: Path, env_factory) -> None:
+    first = env_factory(city, ego_route=["1#0", "6#0"])
+    first.reset(seed=0)
+    env_factory(city, ego_route=["1#0", "6#0"]).reset(seed=0)
+    with pytest.raises(RuntimeError, match="another env of this process started SUMO"):
+        first.step(np.zeros(2))
+    first.reset(seed=1)
+    first.step(np.zeros(2))
+
+
+def test_check_env_with_its_render_check(city: Path) -> None:
+    env = gym.make(drl_safety.ENV_ID, net_file=str(city), render_mode="rgb_array", max_steps=50)
+    try:
+        check_env(env.unwrapped)
+    finally:
+        env.close()
+
+
+# ------------------------------------------------------------------------------- the clock
+def test_begin_defaults_to_the_earliest_departure(
+    city: Path, late_trips: Path, env_factory
+) -> None:
+    env = env_factory(city, route_file=late_trips, ego_route=["1#0", "6#0"], max_steps=200)
+    _, info = env.reset(seed=0)
+    assert 57600.0 <= info["sim_time_s"] <= 57600.2
+    seen = 0
+    for _ in range(100):
+        *_, info = env.step(np.zeros(2))
+        seen = max(seen, len(env.sim.vehicle_ids()) - 1)
+    assert seen >= 5  # the town's demand is there
+    env2 = env_factory(city, route_file=late_trips, ego_route=["1#0", "6#0"], begin_s=57700.0)
+    _, info = env2.reset(seed=0)
+    assert 57700.0 <= info["sim_time_s"] <= 57700.2
+
+
+def test_begin_in_sumo_args_points_to_begin_s(city: Path) -> None:
+    with pytest.raises(ConfigError, match="begin_s"):
+        SumoDrivingEnv(city, sumo_args=("--begin", "100"))
+
+
+# ------------------------------------------------------------------------------- the route
+def test_tracker_follows_the_route_through_a_left_turn(city: Path, road: Road, env_factory):
+    """From the right lane of 3#0 the tracker moves to the lane that turns left (SUMO's best
+    lane), turns on the internal lane leading to 9#0, then right onto 10#0: the route's end."""
+    env = env_factory(city, ego_route=LEFT_TURN, ego_lane=1, ego_speed=5.0, max_steps=600)
+    # slow enough for the turns: the tracker does not brake for a curve ahead
+    ctl = TrackingController(TrackingConfig(target_speed_mps=6.0))
+    obs, info = env.reset(seed=0)
+    edges, headings, done = [], [], False
+    while not done:
+        obs, _, term, trunc, info = env.step(ctl.act(obs))
+        done = term or trunc
+        edges.append(info["edge_id"])
+        headings.append(float(obs["laneHeadingError"][0]))
+        lp = env.lane_ref.project(info["x"], info["y"])
+        assert lp.lane in env.route.lanes
+    assert info["termination"] is None and info["truncated_reason"] == "end_of_road"
+    visited = [e for i, e in enumerate(edges) if i == 0 or e != edges[i - 1]]
+    assert visited == LEFT_TURN
+    assert max(abs(h) for h in headings) < 0.6
+    assert info["distance_m"] == pytest.approx(env.route.length - env.params.length, abs=3.0)
+
+
+def test_sumo_driver_episodes_end_by_time_or_route(city: Path, late_trips: Path, env_factory):
+    """SUMO drives the ego through the town's traffic and lights: no false collision while it
+    waits in a junction, no off_road or backwards."""
+    env = env_factory(
+        city, route_file=late_trips, ego_driver="sumo", random_start=True, max_steps=600
+    )
+    for seed in range(3):
+        env.reset(seed=seed)
+        done = False
+        while not done:
+            *_, term, trunc, info = env.step(np.zeros(2))
+            done = term or trunc
+        assert info["termination"] is None, (seed, info["termination"], info["edge_id"])
+
+
+# ------------------------------------------------------------------------------- CLI, TOML
+def test_dash_edge_ids_on_the_command_line(city: Path, capsys) -> None:
+    argv = ["--ego-route", "-3#0,-2#0", "--x", "--ego-route", "--y"]
+    assert evaluate.join_dash_values(argv) == ["--ego-route=-3#0,-2#0", "--x", "--ego-route", "--y"]
+    assert evaluate.parse_edge_list("-3#0, -2#0 x") == ["-3#0", "-2#0", "x"]
+    base = ["--controller", "tracking", "--net", str(city), "--max-steps", "20"]
+    assert evaluate.main([*base, "--ego-route", "-3#0,-2#0"]) == 0
+    assert evaluate.main([*base, "--ego-route", "-3#0,-1#0"]) == 2
+    assert "first gap is after edge 0: '-3#0' does not lead to '-1#0'" in capsys.readouterr().err
+
+
+def test_scenario_lane_and_begin(city: Path) -> None:
+    doc = {"name": "town", "net": str(city), "duration_s": 10.0, "ego_route": ["1#0", "6#0"]}
+    sc = parse_scenario({**doc, "begin_s": 57600.0}, city.with_name("town.toml"))
+    assert sc.ego.lane == 1 and sc.begin_s == 57600.0
+    with pytest.raises(ConfigError, match=r"ego.lane = 0: lane '1#0_0' of edge '1#0' allows only"):
+        parse_scenario({**doc, "ego": {"lane": 0}}, city.with_name("town.toml"))
