@@ -74,32 +74,32 @@ def test_heading_is_continuous_through_junctions(road: Road) -> None:
         assert steps.max() < 0.06, f"{chain}: heading jumps by {steps.max():.2f} rad"
 
 
-def test_no_wedge_gaps_at_lane_joints(road: Road) -> None:
-    """Where one lane ends and the next begins at an angle, the outer corner is road."""
-    checked = 0
-    for a, info in enumerate(road.lanes):
-        lane = road.net.getLane(info.lane_id)
-        for conn in lane.getOutgoing():
-            b = road.lane_index.get(conn.getViaLaneID() or conn.getToLane().getID())
-            if b is None:
-                continue
-            sa, sb = road.lane_shapes[a], road.lane_shapes[b]
-            if math.dist(sa[-1], sb[0]) > 0.01:
-                continue
-            ha = math.atan2(*(sa[-1] - sa[-2])[::-1])
-            hb = math.atan2(*(sb[1] - sb[0])[::-1])
-            turn = math.remainder(hb - ha, 2 * math.pi)
-            if abs(turn) < math.radians(5):
-                continue
-            # the outer side of the turn: right of a left turn, left of a right turn
-            side = -1.0 if turn > 0 else 1.0
-            r = 0.45 * info.width
-            pa = sa[-1] + side * r * np.array([-math.sin(ha), math.cos(ha)])
-            pb = sb[0] + side * r * np.array([-math.sin(hb), math.cos(hb)])
-            mid = 0.5 * (pa + pb)
-            assert road.on_road(*mid), f"gap at the joint {info.lane_id} -> {road.lanes[b].lane_id}"
-            checked += 1
-    assert checked > 10
+#: Two one-lane edges meeting at 30 degrees at a junction without a usable shape (as OSM
+#: imports have at geometry splits); written by hand: netconvert always fills such joints.
+ANGLED_JOINT_NET = """<net version="1.20">
+<location netOffset="0.00,0.00" convBoundary="0,0,187,50" origBoundary="0,0,187,50"
+ projParameter="!"/>
+<edge id="a" from="n0" to="n1" priority="1">
+ <lane id="a_0" index="0" speed="13.89" length="100.00" shape="0.00,0.00 100.00,0.00"/></edge>
+<edge id="b" from="n1" to="n2" priority="1">
+ <lane id="b_0" index="0" speed="13.89" length="100.00" shape="100.00,0.00 186.60,50.00"/></edge>
+<junction id="n0" type="dead_end" x="0" y="0" incLanes="" intLanes="" shape=""/>
+<junction id="n1" type="priority" x="100" y="0" incLanes="a_0" intLanes=""
+ shape="100.00,0.00 100.10,0.00 100.00,0.00"/>
+<junction id="n2" type="dead_end" x="186.6" y="50" incLanes="b_0" intLanes="" shape=""/>
+<connection from="a" to="b" fromLane="0" toLane="0" dir="l" state="M"/>
+</net>
+"""
+
+
+def test_no_wedge_gap_at_an_angled_lane_joint(tmp_path: Path) -> None:
+    net = tmp_path / "joint.net.xml"
+    net.write_text(ANGLED_JOINT_NET)
+    road = Road(net)
+    # the outer (right) corners: a's end (100, -1.6), b's start (100.8, -1.386); half way
+    # between them, 1.5 m from the joint, lies in neither flat-ended lane polygon
+    assert road.on_road(100.4, -1.49)
+    assert road.on_road(100.0, -1.55) and not road.on_road(100.4, -1.75)
 
 
 def test_default_route_is_a_trip_without_u_turns(road: Road) -> None:
