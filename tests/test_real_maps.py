@@ -22,6 +22,7 @@ from drl_safety.experiments.scenario import parse_scenario
 from drl_safety.world import sim as sim_module
 from drl_safety.world.events import RampFlow
 from drl_safety.world.road import Road, earliest_departure, load_road, longest_shortest_path
+from drl_safety.world.traffic import TrafficSpec
 
 pytestmark = pytest.mark.sumo
 
@@ -202,6 +203,22 @@ def test_check_env_with_its_render_check(city: Path) -> None:
         env.close()
 
 
+def test_generated_traffic_drives_on_car_lanes(city: Path, road: Road, env_factory) -> None:
+    env = env_factory(
+        city, ego_route=["1#0", "6#0"], traffic=TrafficSpec(count=12, clear_zone_m=10.0)
+    )
+    env.reset(seed=0)
+    seen: set[str] = set()
+    for _ in range(30):
+        env.step(np.zeros(2))
+        others = [v for v in env.sim.vehicle_ids() if v != "ego"]
+        seen.update(others)
+    assert len(seen) >= 8  # (some wait to be inserted, some leave the two edges)
+    for v in others:
+        edge, index, _ = env.sim.vehicle_lane(v)
+        assert road.net.getEdge(edge).getLanes()[index].allows("passenger"), v
+
+
 # ------------------------------------------------------------------------------- the clock
 def test_begin_defaults_to_the_earliest_departure(
     city: Path, late_trips: Path, env_factory
@@ -279,3 +296,33 @@ def test_scenario_lane_and_begin(city: Path) -> None:
     assert sc.ego.lane == 1 and sc.begin_s == 57600.0
     with pytest.raises(ConfigError, match=r"ego.lane = 0: lane '1#0_0' of edge '1#0' allows only"):
         parse_scenario({**doc, "ego": {"lane": 0}}, city.with_name("town.toml"))
+
+
+@pytest.mark.slow
+def test_a_public_city_network_with_its_demand(env_factory) -> None:
+    """Bologna's Andrea Costa quarter (DLR-TS/sumo-scenarios, ``bologna/acosta``; not
+    committed: set ``DRL_SAFETY_SUMO_SCENARIOS`` to a clone): 100 random starts succeed and
+    SUMO-driven episodes end only by the time limit or the route's end."""
+    import os
+
+    root = os.environ.get("DRL_SAFETY_SUMO_SCENARIOS")
+    if not root:
+        pytest.skip("DRL_SAFETY_SUMO_SCENARIOS (a clone of DLR-TS/sumo-scenarios) is not set")
+    base = Path(root) / "bologna" / "acosta"
+    kw = {
+        "route_file": base / "acosta.rou.xml",
+        "sumo_args": ("-a", str(base / "acosta_vtypes.add.xml")),
+        "random_start": True,
+    }
+    env = env_factory(base / "acosta_buslanes.net.xml", max_steps=5, **kw)
+    for seed in range(100):
+        env.reset(seed=seed)
+    env.close()
+    env = env_factory(base / "acosta_buslanes.net.xml", ego_driver="sumo", max_steps=600, **kw)
+    for seed in range(5):
+        env.reset(seed=seed)
+        done = False
+        while not done:
+            *_, term, trunc, info = env.step(np.zeros(2))
+            done = term or trunc
+        assert info["termination"] is None, (seed, info["termination"], info["edge_id"])

@@ -151,7 +151,9 @@ class TrafficGenerator:
         chosen = rng.choice(len(slots), size=n, replace=False) if n else np.zeros(0, int)
         for idx in sorted(int(i) for i in chosen):
             k, lane, pos = slots[idx]
-            self._add(sim, rng, k, lane, pos, depart_speed="desired")
+            # SUMO's lane index of the k-th car lane (sidewalks and bike lanes are not slots)
+            sumo_lane = self.road.lanes[self.road.edge_lanes[edges[k]][lane]].sumo_index
+            self._add(sim, rng, k, sumo_lane, pos, depart_speed="desired")
         return n
 
     def _add(
