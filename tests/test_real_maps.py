@@ -44,6 +44,17 @@ def late_trips(city: Path) -> Path:
     return write_trips(city.with_name("late.rou.xml"), city, begin_s=57600.0, count=150)
 
 
+def assert_sumo_episodes_end_by_time_or_route(env: SumoDrivingEnv, seeds: range) -> None:
+    """Zero actions (SUMO drives) until each episode ends: never terminated."""
+    for seed in seeds:
+        env.reset(seed=seed)
+        done = False
+        while not done:
+            *_, term, trunc, info = env.step(np.zeros(2))
+            done = term or trunc
+        assert info["termination"] is None, (seed, info["termination"], info["edge_id"])
+
+
 # ------------------------------------------------------------------------------- the road
 def test_only_lanes_for_cars_are_road(road: Road) -> None:
     net = road.net
@@ -270,13 +281,7 @@ def test_sumo_driver_episodes_end_by_time_or_route(city: Path, late_trips: Path,
     env = env_factory(
         city, route_file=late_trips, ego_driver="sumo", random_start=True, max_steps=600
     )
-    for seed in range(3):
-        env.reset(seed=seed)
-        done = False
-        while not done:
-            *_, term, trunc, info = env.step(np.zeros(2))
-            done = term or trunc
-        assert info["termination"] is None, (seed, info["termination"], info["edge_id"])
+    assert_sumo_episodes_end_by_time_or_route(env, seeds=range(3))
 
 
 # ------------------------------------------------------------------------------- CLI, TOML
@@ -319,10 +324,4 @@ def test_a_public_city_network_with_its_demand(env_factory) -> None:
         env.reset(seed=seed)
     env.close()
     env = env_factory(base / "acosta_buslanes.net.xml", ego_driver="sumo", max_steps=600, **kw)
-    for seed in range(5):
-        env.reset(seed=seed)
-        done = False
-        while not done:
-            *_, term, trunc, info = env.step(np.zeros(2))
-            done = term or trunc
-        assert info["termination"] is None, (seed, info["termination"], info["edge_id"])
+    assert_sumo_episodes_end_by_time_or_route(env, seeds=range(5))
