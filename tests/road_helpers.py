@@ -28,7 +28,8 @@ def build_city(out_dir: Path) -> Path:
     """A small OpenStreetMap-like town built with netconvert: a 3 x 3 grid of two-way streets
     100 m apart (ids ``k#0`` one way and ``-k#0`` the other, as OSM's), its middle row bent so
     lanes meet at angles, two car lanes per direction on the horizontal streets and one on the
-    vertical ones, guessed sidewalks (lane 0 of every street), traffic lights at the
+    vertical ones, guessed sidewalks (lane 0 of every street) with walking areas at the
+    junction corners, traffic lights at the
     four-way junctions, and turnarounds at every junction (netconvert's default)."""
     out_dir.mkdir(parents=True, exist_ok=True)
     pos = {
@@ -59,6 +60,7 @@ def build_city(out_dir: Path) -> Path:
             "--node-files", "city.nod.xml",
             "--edge-files", "city.edg.xml",
             "--sidewalks.guess", "true",
+            "--walkingareas", "true",
             "--tls.guess", "true",
             "--output-file", net.name,
         ],

@@ -9,6 +9,7 @@ from pathlib import Path
 import gymnasium as gym
 import numpy as np
 import pytest
+import shapely
 from gymnasium.utils.env_checker import check_env
 from road_helpers import build_city, write_trips
 
@@ -84,6 +85,23 @@ def test_heading_is_continuous_through_junctions(road: Road) -> None:
                 headings.append(road.project(x, y, -1, route.lanes).heading)
         steps = np.abs(np.angle(np.exp(1j * np.diff(headings))))
         assert steps.max() < 0.06, f"{chain}: heading jumps by {steps.max():.2f} rad"
+
+
+def test_walking_areas_of_a_junction_are_not_road(road: Road) -> None:
+    """Junction n11's shape spans its sidewalks' corners (SUMO's walking areas): those are off
+    the road, the junction's middle is on it."""
+    walks = [
+        e
+        for e in road.net.getEdges(withInternal=True)
+        if e.getFunction() == "walkingarea" and e.getID().startswith(":n11_w")
+    ]
+    assert len(walks) == 4
+    for walk in walks:
+        area = shapely.Polygon([p[:2] for p in walk.getLanes()[0].getShape()])
+        p = area.representative_point()
+        assert not road.on_road(p.x, p.y), walk.getID()
+    node = road.net.getNode("n11")
+    assert road.on_road(*node.getCoord()[:2])
 
 
 #: Two one-lane edges meeting at 30 degrees at a junction without a usable shape (as OSM

@@ -327,6 +327,7 @@ class Road:
             for info, shp in zip(self.lanes, self.lane_shapes, strict=True)
         ]
         polys.extend(self._joint_wedges(net))
+        self._walking_areas = _walking_areas(net)
         for node in net.getNodes():
             poly = self._junction_area(node)
             if poly is not None:
@@ -354,8 +355,8 @@ class Road:
 
     def _junction_area(self, node: sumolib.net.node.Node) -> Polygon | None:
         """A junction's drivable part: its shape where every lane at it is drivable, else its
-        shape clipped to the hull of its drivable lanes' ends and internal lanes (no corner of
-        sidewalk); None without a usable shape or drivable lane."""
+        shape clipped to the hull of its drivable lanes' ends and internal lanes, less SUMO's
+        walking areas (the sidewalk corners); None without a usable shape or drivable lane."""
         shape = node.getShape()
         if shape is None or len(shape) < 3:
             return None
@@ -382,6 +383,9 @@ class Road:
             return None
         hull = shapely.MultiPoint(np.concatenate(pts)).convex_hull
         clipped = poly.intersection(hull)
+        walks = [w for w in self._walking_areas.get(node.getID(), ()) if w.is_valid]
+        if walks:  # SUMO's walking areas: the sidewalk corners (the lanes themselves stay)
+            clipped = clipped.difference(shapely.union_all(walks))
         return clipped if clipped.area > 0 else None
 
     def _joint_wedges(self, net: sumolib.net.Net) -> list[Polygon]:
@@ -779,6 +783,20 @@ def load_road(net_file: str | os.PathLike[str]) -> Road:
         raise NetworkError(f"net file not found: {str(net_file)!r}")
     st = path.stat()
     return _load_cached(str(path.resolve()), st.st_mtime_ns, st.st_size)
+
+
+def _walking_areas(net: sumolib.net.Net) -> dict[str, list[Polygon]]:
+    """Junction id -> the polygons of SUMO's walking areas there (edges ``:NODE_wK``)."""
+    out: dict[str, list[Polygon]] = {}
+    for edge in net.getEdges(withInternal=True):
+        if edge.getFunction() != "walkingarea":
+            continue
+        node = edge.getID()[1:].rsplit("_w", 1)[0]
+        for lane in edge.getLanes():
+            shape = lane.getShape()
+            if len(shape) >= 3:
+                out.setdefault(node, []).append(Polygon([p[:2] for p in shape]))
+    return out
 
 
 def _internal_lane_sources(net: sumolib.net.Net) -> dict[str, sumolib.net.lane.Lane]:
