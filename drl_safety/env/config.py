@@ -57,7 +57,9 @@ class EnvConfig(Config):
     )
     route_file: str | Path | None = param(None, help="SUMO .rou.xml of extra vehicles")
     ego_route: tuple[str, ...] | None = param(
-        None, help="the ego's edge ids; None: the loop of a circuit or the longest path"
+        None,
+        help="the ego's edge ids; None: the loop of a circuit, else the longest of the "
+        "shortest no-U-turn trips from the network's entry edges",
     )
     ego_lane: int | None = param(
         None,
