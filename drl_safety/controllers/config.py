@@ -78,6 +78,17 @@ class TrackingConfig(Config):
     slow_factor: float = param(
         0.6, gt=0.0, le=1.0, help="target-speed multiplier while steering hard"
     )
+    signal_decel_mps2: float = param(
+        4.5,
+        gt=0.0,
+        unit="m/s^2",
+        help="comfortable deceleration for traffic lights: on amber the tracker stops only if "
+        "it can stop braking at most this (SUMO's passenger decel; half the default ego's full "
+        "brake, as the shield's b_min)",
+    )
+    signal_margin_m: float = param(
+        1.0, ge=0.0, unit="m", help="the front bumper stops this far before a stop line"
+    )
 
 
 @dataclass(frozen=True)

@@ -77,8 +77,18 @@ action for exactly one step, with no delay and no brake lag (``world/vehicle.py`
    within ``lane_change_done_m`` of the target lane's centre (an abort also once the footprint
    is back inside the old lane); then the inner controller steers again, under rule 2b.
 
+6. **Traffic lights** (:mod:`drl_safety.controllers.signals`, from the ``signalDistance`` and
+   ``signalState`` keys): on red, and on amber where the ego can stop braking at most the
+   comfortable ``signal_decel_mps2`` (default: ``b_min`` of the ego, half its full brake, SUMO's
+   decel / emergencyDecel ratio; the decision is kept through the amber phase), the point
+   ``signal_margin_m`` (1 m) before the stop line is a standing leader: the acceleration is
+   capped by :func:`drl_safety.rss.acceleration_bound` for that gap with the comfortable
+   deceleration as ``b_min`` (harder, up to full brake, only where it must). Without a signal
+   asking to stop (none in range, green, or no signal keys) nothing changes.
+
 The intervention flags (``last_commands["flags"]``, :data:`FLAG_NAMES`) name the rule:
-``longitudinal`` (1), ``lateral`` (2, 2b), ``edge`` (3), ``lane_change`` (5), ``speed`` (4).
+``longitudinal`` (1), ``lateral`` (2, 2b), ``edge`` (3), ``lane_change`` (5), ``speed`` (4),
+``signal`` (6).
 
 Observation
 -----------
@@ -136,6 +146,7 @@ from drl_safety.config import Config, param
 from drl_safety.controllers.base import Controller, clip_unit, make_action, obs_scalar
 from drl_safety.controllers.config import TrackingConfig
 from drl_safety.controllers.mobil import Car, IdmParams, MobilResult, mobil
+from drl_safety.controllers.signals import SignalStop
 from drl_safety.controllers.tracking import tracking_steering
 from drl_safety.env.sensors import (
     N_NEIGHBOURS,
@@ -153,7 +164,7 @@ NEIGHBOUR_RANGE_M = SENSOR_RANGE_M
 #: :mod:`drl_safety.env.sensors`).
 COL_PRESENT, COL_S_GAP, COL_D, COL_V_LONG, COL_V_LAT, COL_LENGTH, COL_WIDTH, COL_DECEL = range(8)
 #: Names of the entries of ``last_commands["flags"]``.
-FLAG_NAMES = ("intervened", "longitudinal", "lateral", "edge", "lane_change", "speed")
+FLAG_NAMES = ("intervened", "longitudinal", "lateral", "edge", "lane_change", "speed", "signal")
 
 _MIN_SIDE_RAY_RAD = math.radians(30.0)  # rays at least this far off the heading see the edges
 _FIT_MAX_AHEAD_M = 60.0  # edge points used for the curvature fit, along the road [m]
@@ -515,6 +526,17 @@ class ShieldConfig(Config):
         False,
         help="rule 5: also cap the speed at the lane's speedLimit (a legal limit, not a safety "
         "one; off by default: it overrides a learner that drives above the limit at most steps)",
+    )
+    signal_decel_mps2: float | None = param(
+        None,
+        gt=0.0,
+        unit="m/s^2",
+        help="rule 6: comfortable deceleration for traffic lights (on amber the shield stops "
+        "only if braking at most this suffices; the braking it plans for a red one); none: "
+        "b_min of the ego (half its full brake); <= full brake",
+    )
+    signal_margin_m: float = param(
+        1.0, ge=0.0, unit="m", help="rule 6: the front bumper stops this far before a stop line"
     )
     lane_changes: bool = param(True, help="let MOBIL start lane changes (false: never)")
     politeness: float = param(
@@ -980,6 +1002,16 @@ class Shield:
                 "m/s^2",
             )
         self.b_min_ego = b_min
+        signal_decel = b_min if self.cfg.signal_decel_mps2 is None else self.cfg.signal_decel_mps2
+        if signal_decel > self.limits.max_decel_mps2:
+            raise ConfigError(
+                "ShieldConfig",
+                "signal_decel_mps2",
+                signal_decel,
+                f"must be <= the ego's full-brake deceleration {self.limits.max_decel_mps2:g} "
+                "m/s^2",
+            )
+        self.signals = SignalStop(signal_decel, self.cfg.signal_margin_m)
         self.recovery_accel_mps2 = (
             self.cfg.recovery_lat_accel_fraction * self.limits.lateral_accel_max_mps2
         )
@@ -1007,6 +1039,7 @@ class Shield:
         self._crossed = False
         self._prev_offset: float | None = None
         self._curvatures: list[float] = []  # the last curvature fits (speed rule)
+        self.signals.reset()
 
     def reset(self, seed: int | None = None) -> None:
         """Reset the inner controller and the lane-change state."""
@@ -1068,6 +1101,10 @@ class Shield:
         if speed_bound is not None and accel > speed_bound:
             accel = speed_bound
             reasons["speed"] = True
+        signal_bound = self._signal_bound(obs, ego)
+        if signal_bound is not None and accel > signal_bound:
+            accel = signal_bound
+            reasons["signal"] = True
 
         out = make_action(s_final, accel)
         self.intervened = bool(np.any(np.abs(out - make_action(steer_in, accel_in)) > _CHANGE_EPS))
@@ -1289,6 +1326,20 @@ class Shield:
             return None
         a = max((v_max - ego.v_long) / self.rho_s, -self.b_min_ego)
         return self.command_for_accel(a, ego)
+
+    def _signal_bound(self, obs: Mapping[str, np.ndarray], ego: EgoState) -> float | None:
+        """Rule 6: the acceleration command bound that stops the ego before a red (or amber)
+        stop line, as behind a standing leader there; None where no signal asks to stop or
+        full throttle stays safe."""
+        stop_m = self.signals.stop_distance(obs, ego.v_long)
+        if stop_m is None:
+            return None
+        a_cap = self._a_cap(ego)
+        decel = self.signals.comfort_decel_mps2
+        a = rss.acceleration_bound(
+            max(stop_m, 0.0), ego.v_long, 0.0, self.rho_s, a_cap, decel, decel
+        )
+        return None if a >= a_cap else self.command_for_accel(a, ego)
 
     def command_for_accel(self, accel_mps2: float, ego: EgoState) -> float:
         """The acceleration command that keeps the ego's acceleration <= ``accel_mps2``:

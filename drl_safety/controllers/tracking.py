@@ -23,16 +23,29 @@ Acceleration ``tau_p`` (the paper only says: slow down when the steering command
 a target speed ``v_t`` = ``target_speed_mps`` if set, else ``target_speed_factor *
 obs["speedLimit"]``; while the unclipped ``|delta_p| > slow_steer_threshold`` the target is
 multiplied by ``slow_factor``. ``tau_p = clip(k_v * (v_t - speedX) / max(v_t, 1 m/s), -1, 1)``.
+
+Traffic lights (:class:`TrackingController` only; the blends' tracking part is unchanged):
+where :class:`~drl_safety.controllers.signals.SignalStop` says stop (red; amber when
+``signal_decel_mps2`` suffices), the target is capped by the braking profile
+``sqrt(2 b max(D - t_lead v, 0))`` to the stop point ``D`` (``signal_margin_m`` before the stop
+line), ``b = signal_decel_mps2``, ``t_lead = SIGNAL_LEAD_S``: the speed law lags its target by
+about that much. Simulated with the default vehicle from 3-14 m/s the car stands 0.05-0.3 m
+short of the stop point. Without a signal asking to stop the commands are those above.
 """
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping
 
 import numpy as np
 
 from drl_safety.controllers.base import clip_unit, make_action, obs_scalar
 from drl_safety.controllers.config import TrackingConfig
+from drl_safety.controllers.signals import SignalStop
+
+#: Lead [s] of the stopping profile over the speed law's lag (module docstring).
+SIGNAL_LEAD_S = 0.3
 
 
 def tracking_steering(heading_error_rad: float, lane_offset_m: float, cfg: TrackingConfig) -> float:
@@ -46,9 +59,11 @@ def tracking_commands(
     speed_mps: float,
     speed_limit_mps: float,
     cfg: TrackingConfig,
+    stop_m: float | None = None,
 ) -> tuple[float, float]:
     """(delta_p, tau_p) in [-1, 1] from lane heading error [rad], lane offset [m, left +],
-    forward speed [m/s] and the lane speed limit [m/s]."""
+    forward speed [m/s] and the lane speed limit [m/s]; ``stop_m``: distance [m] of the front
+    bumper to where it must stand (a signal), None: none."""
     delta = tracking_steering(heading_error_rad, lane_offset_m, cfg)
     if cfg.target_speed_mps is None:
         v_target = cfg.target_speed_factor * speed_limit_mps
@@ -56,6 +71,9 @@ def tracking_commands(
         v_target = cfg.target_speed_mps
     if abs(delta) > cfg.slow_steer_threshold:
         v_target *= cfg.slow_factor
+    if stop_m is not None:
+        room = max(stop_m - SIGNAL_LEAD_S * max(speed_mps, 0.0), 0.0)
+        v_target = min(v_target, math.sqrt(2.0 * cfg.signal_decel_mps2 * room))
     tau = cfg.k_v * (v_target - speed_mps) / max(v_target, 1.0)
     return clip_unit(delta), clip_unit(tau)
 
@@ -63,7 +81,8 @@ def tracking_commands(
 class TrackingController:
     """Lane-centre path tracking alone as a controller.
 
-    Reads ``laneHeadingError``, ``laneOffset``, ``speedX`` and ``speedLimit``.
+    Reads ``laneHeadingError``, ``laneOffset``, ``speedX`` and ``speedLimit``, and stops for
+    traffic lights (``signalDistance``, ``signalState``; module docstring).
     """
 
     name = "tracking"
@@ -71,17 +90,21 @@ class TrackingController:
     def __init__(self, cfg: TrackingConfig | None = None) -> None:
         """Use ``cfg`` (default: Table 1 gains, e_scale 7 m)."""
         self.cfg = TrackingConfig() if cfg is None else cfg
+        self.signals = SignalStop(self.cfg.signal_decel_mps2, self.cfg.signal_margin_m)
 
     def reset(self, seed: int | None = None) -> None:
-        """Nothing to reset: the tracker is stateless."""
+        """Forget the amber decision (the only state)."""
+        self.signals.reset()
 
     def act(self, obs: Mapping[str, np.ndarray]) -> np.ndarray:
         """(delta_p, tau_p) as a (2,) float32 action."""
+        speed = obs_scalar(obs, "speedX")
         steer, accel = tracking_commands(
             obs_scalar(obs, "laneHeadingError"),
             obs_scalar(obs, "laneOffset"),
-            obs_scalar(obs, "speedX"),
+            speed,
             obs_scalar(obs, "speedLimit"),
             self.cfg,
+            self.signals.stop_distance(obs, speed),
         )
         return make_action(steer, accel)

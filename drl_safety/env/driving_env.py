@@ -36,9 +36,13 @@ from drl_safety.env.sensors import (
     NEIGHBOUR_RANGE_M,
     NEIGHBOURS_KEY,
     NEIGHBOURS_SHAPE,
+    SIGNAL_DISTANCE_KEY,
+    SIGNAL_RANGE_M,
+    SIGNAL_STATE_KEY,
     opponent_sectors,
     rangefinders,
 )
+from drl_safety.env.signals import RedLightWatch, SignalAhead, signal_obs
 from drl_safety.env.spaces import observation_space
 from drl_safety.errors import ConfigError
 from drl_safety.world.events import LOOP_REPEATS, Event
@@ -108,6 +112,8 @@ class StepFrame(NamedTuple):
     neighbours_obs: NDArray[np.float32] | None = None  # the ``neighbours`` key (16, 8)
     safe_speed: float = NO_LEADER_SAFE_SPEED_MPS  # SUMO's safe speed for the ego [m/s]
     attribution: dict[str, Any] | None = None  # collision_kind, ..., at a collision step
+    signal: SignalAhead | None = None  # the next traffic light within SIGNAL_RANGE_M
+    red_light_entry: bool = False  # the ego crossed a red stop line in this step
 
 
 class _HistoryEntry(NamedTuple):
@@ -192,6 +198,7 @@ class SumoDrivingEnv(gym.Env[Obs, NDArray[np.float32]]):
         self._history: deque[_HistoryEntry] = deque(
             maxlen=max(round(HISTORY_S / cfg.step_length), 2)
         )
+        self._red_watch = RedLightWatch()
 
     def _load_road(self, cfg: EnvConfig) -> None:
         """The network, the ego route, the route file; the start lane must exist."""
@@ -384,6 +391,7 @@ class SumoDrivingEnv(gym.Env[Obs, NDArray[np.float32]]):
         before = self._distance
         self._advance_route(lp, first, st.vx)
         gap, ttc, collided, hit = self._interactions(st, nb)
+        signal, red_entry = self._signal(first, st.vx)
         v_axis = st.vx * math.cos(lane_err) + st.vy * math.sin(lane_err)
         neighbours_obs = self._neighbours_obs(st, lp, lane, lane_err, nb)
         attribution = self._attribute(nb, hit) if collided and not first else None
@@ -409,7 +417,24 @@ class SumoDrivingEnv(gym.Env[Obs, NDArray[np.float32]]):
             neighbours_obs=neighbours_obs,
             attribution=attribution,
             safe_speed=self.sim.ego_safe_speed(max(0.0, st.vx), self._range),
+            signal=signal,
+            red_light_entry=red_entry,
         )
+
+    def _signal(self, first: bool, vx: float) -> tuple[SignalAhead | None, bool]:
+        """The next traffic light within SIGNAL_RANGE_M (drl_safety.env.signals) and whether
+        the ego crossed a red stop line in this step (never at a reset)."""
+        sig = None
+        for tls_id, index, dist, char in self.sim.ego_next_signals():
+            if dist > SIGNAL_RANGE_M:
+                break
+            if dist >= 0.0:
+                sig = SignalAhead.from_sumo(tls_id, index, dist, char)
+                break
+        if first:
+            self._red_watch.reset(sig)
+            return sig, False
+        return sig, self._red_watch.update(sig, abs(vx) * self.config.step_length)
 
     # ----------------------------------------------------------------------------- neighbours
     def _ego_route_coord(self, lp: LanePoint) -> float | None:
@@ -705,6 +730,7 @@ class SumoDrivingEnv(gym.Env[Obs, NDArray[np.float32]]):
                 else np.zeros(NEIGHBOURS_SHAPE, f32)
             ),
         }
+        obs[SIGNAL_DISTANCE_KEY], obs[SIGNAL_STATE_KEY] = signal_obs(frame.signal)
         self.last_obs = obs
         return obs
 
@@ -796,6 +822,9 @@ class SumoDrivingEnv(gym.Env[Obs, NDArray[np.float32]]):
             "off_road": not frame.on_road,
             "n_opponents": len(frame.neighbours.ids),
             "end_of_road": frame.end_of_road,
+            "signal_state": None if frame.signal is None else frame.signal.state,
+            "signal_distance_m": math.inf if frame.signal is None else frame.signal.distance_m,
+            "red_light_entry": frame.red_light_entry,
         }
         info.update(frame.attribution or _NO_COLLISION)
         self.last_info = info

@@ -62,6 +62,15 @@ NEIGHBOUR_RANGE_M = SENSOR_RANGE_M
 NEIGHBOUR_COLUMNS = ("present", "s_gap", "d", "v_long", "v_lat", "length", "width", "decel")
 NEIGHBOURS_SHAPE = (N_NEIGHBOURS, len(NEIGHBOUR_COLUMNS))
 
+#: The next traffic light on the ego's route (README "Signals"): ``signalDistance`` is the
+#: distance [m] from the ego's front bumper to the stop line of its next signal within
+#: SIGNAL_RANGE_M (SIGNAL_RANGE_M when there is none); ``signalState`` is one-hot over
+#: SIGNAL_STATES (all zero when there is none). Not part of the paper's DDPG inputs.
+SIGNAL_DISTANCE_KEY = "signalDistance"
+SIGNAL_STATE_KEY = "signalState"
+SIGNAL_STATES = ("red", "amber", "green")
+SIGNAL_RANGE_M = SENSOR_RANGE_M
+
 # Observation keys and their (size, low, high, normalising scale) for the flat vector; a key of
 # OBS_SHAPES has that shape (``size`` values in all, flattened row by row).
 OBS_LAYOUT: dict[str, tuple[int, float, float, float]] = {
@@ -80,6 +89,8 @@ OBS_LAYOUT: dict[str, tuple[int, float, float, float]] = {
     "speedLimit": (1, 0.0, np.inf, 50.0),
     "sumoSafeSpeed": (1, 0.0, np.inf, 50.0),
     NEIGHBOURS_KEY: (N_NEIGHBOURS * len(NEIGHBOUR_COLUMNS), -np.inf, np.inf, SENSOR_RANGE_M),
+    SIGNAL_DISTANCE_KEY: (1, 0.0, SIGNAL_RANGE_M, SIGNAL_RANGE_M),
+    SIGNAL_STATE_KEY: (len(SIGNAL_STATES), 0.0, 1.0, 1.0),
 }
 #: Keys whose observation is not a vector.
 OBS_SHAPES: dict[str, tuple[int, ...]] = {NEIGHBOURS_KEY: NEIGHBOURS_SHAPE}

@@ -63,6 +63,10 @@ SUMMARY_COLUMNS: tuple[str, ...] = (
     "apf_active_frac",
     "shield_active_frac",
     "standstill_s",
+    "red_light_entries",
+    "red_light_rate",
+    "red_light_ci_lo",
+    "red_light_ci_hi",
 )
 
 
@@ -124,6 +128,17 @@ def _mean(ok: pd.DataFrame, column: str) -> float:
     return float(pd.to_numeric(ok[column], errors="coerce").mean()) if column in ok else math.nan
 
 
+def _red_light_columns(ok: pd.DataFrame) -> dict[str, float]:
+    """Red-light entries in all (sum) and the rate of episodes with one (Wilson CI); NaN for a
+    file without the column (written before signals were counted)."""
+    if "red_light_entries" not in ok:
+        return {"red_light_entries": math.nan} | dict.fromkeys(
+            ("red_light_rate", "red_light_ci_lo", "red_light_ci_hi"), math.nan
+        )
+    entries = pd.to_numeric(ok["red_light_entries"], errors="coerce").fillna(0)
+    return {"red_light_entries": float(entries.sum()), **_rate_columns("red_light", entries > 0)}
+
+
 def _rate_columns(name: str, flags: pd.Series) -> dict[str, float]:
     """Rate and Wilson CI of a 0/1 column."""
     k, n = int(flags.sum()), int(flags.size)
@@ -166,6 +181,7 @@ def summarize(
                 "apf_active_frac": _mean(ok, "apf_active_frac"),
                 "shield_active_frac": _mean(ok, "shield_active_frac"),
                 "standstill_s": _mean(ok, "standstill_s"),
+                **_red_light_columns(ok),
             }
         )
     columns = [c for c in SUMMARY_COLUMNS if c not in ("scenario", "controller")]
@@ -198,6 +214,12 @@ def summary_table(summary: pd.DataFrame) -> str:
             "APF active": summary["apf_active_frac"].round(2),
             "shield active": summary["shield_active_frac"].round(2),
             "standstill s": summary["standstill_s"].round(1),
+            "red-light entries (episodes %)": [
+                "-" if math.isnan(n) else f"{n:.0f} ({100 * r:.1f})"
+                for n, r in zip(
+                    summary["red_light_entries"], summary["red_light_rate"], strict=True
+                )
+            ],
         }
     )
     return tabulate(table, headers="keys", tablefmt="github", showindex=False)

@@ -39,8 +39,12 @@ Definitions:
   (``speed_mps`` < :data:`STANDSTILL_MPS` = 0.1 m/s after the step) while the lane ahead was
   free in the observation acted on: no ``neighbours`` row with ``present``, ``0 < s_gap <=
   free_ahead_m`` (default 30 m, centre to centre) and ``|d| < laneWidth / 2`` (the ego's lane).
-  That is freezing: a layer that stops for nothing. Steps whose observation has no
-  ``neighbours`` key do not count; NaN when none has it.
+  That is freezing: a layer that stops for nothing (a red light is something: a step with
+  ``signal_state`` red within :data:`SIGNAL_HOLD_M` of its stop line does not count). Steps
+  whose observation has no ``neighbours`` key do not count; NaN when none has it.
+- ``red_light_entries``: the number of steps at which the ego's front bumper crossed a stop line
+  whose signal was red (info ``red_light_entry``, :mod:`drl_safety.env.signals`); 0 on a net
+  without traffic lights.
 """
 
 from __future__ import annotations
@@ -75,17 +79,27 @@ METRIC_FIELDS: tuple[str, ...] = (
     "shield_active_frac",
     "max_jerk_mps3",
     "standstill_s",
+    "red_light_entries",
 )
 
 #: Speed below which the ego counts as standing [m/s].
 STANDSTILL_MPS = 0.1
 #: Default free distance ahead for ``standstill_s`` [m].
 FREE_AHEAD_M = 30.0
+#: A standing ego this close [m] to a red (or amber) stop line waits for it: no freezing.
+SIGNAL_HOLD_M = 30.0
 
 
 def _finite_or(value: Any, default: float) -> float:
     """``value`` as float, or ``default`` when it is None."""
     return default if value is None else float(value)
+
+
+def _held_by_signal(info: Mapping[str, Any]) -> bool:
+    """The ego waits at a red or amber signal within SIGNAL_HOLD_M (info keys)."""
+    state = info.get("signal_state")
+    distance = info.get("signal_distance_m")
+    return state in ("red", "amber") and distance is not None and distance <= SIGNAL_HOLD_M
 
 
 class EpisodeMetrics:
@@ -109,6 +123,7 @@ class EpisodeMetrics:
         self.max_jerk_mps3 = 0.0
         self._standstill_s = 0.0
         self._standstill_seen = False
+        self.red_light_entries = 0
         self.collision_kind: str | None = None
         self.collision_other: str | None = None
         self.ego_at_fault: int | None = None
@@ -151,8 +166,13 @@ class EpisodeMetrics:
             self.ego_at_fault = None if fault is None else int(bool(fault))
         if obs is not None and NEIGHBOURS_KEY in obs:
             self._standstill_seen = True
-            if float(info["speed_mps"]) < STANDSTILL_MPS and self._lane_ahead_free(obs):
+            if (
+                float(info["speed_mps"]) < STANDSTILL_MPS
+                and self._lane_ahead_free(obs)
+                and not _held_by_signal(info)
+            ):
                 self._standstill_s += dt if dt is not None and dt > 0.0 else 0.0
+        self.red_light_entries += int(bool(info.get("red_light_entry")))
         shield = self._shield_active(commands)
         if shield is not None:
             self._shield_reported += 1
@@ -245,4 +265,5 @@ class EpisodeMetrics:
             ),
             "max_jerk_mps3": self.max_jerk_mps3,
             "standstill_s": self._standstill_s if self._standstill_seen else math.nan,
+            "red_light_entries": self.red_light_entries,
         }

@@ -40,6 +40,9 @@ TRACE_INFO_KEYS: tuple[tuple[str, str], ...] = (
     ("collision_kind", "collision_kind"),
     ("collision_other_id", "collision_other_id"),
     ("ego_at_fault", "ego_at_fault"),
+    ("signal_state", "signal_state"),
+    ("signal_distance_m", "signal_distance_m"),
+    ("red_light_entry", "red_light_entry"),
 )
 
 

@@ -124,6 +124,7 @@ class Sim:
         self.context_range_m = float(context_range_m)
         self._vtype_decel: dict[str, tuple[float, float]] = {}  # vType -> (decel, emergency)
         self._decel_override: dict[str, tuple[float, float]] = {}  # vehicle -> set_decel's
+        self.has_signals = False  # the net has traffic lights (read at start)
 
     # ----------------------------------------------------------------------------- lifecycle
     def start(
@@ -180,6 +181,7 @@ class Sim:
         self._vtype_decel.clear()
         self._decel_override.clear()
         self.step_length = float(step_length)
+        self.has_signals = libsumo.trafficlight.getIDCount() > 0
 
     def close(self) -> None:
         """End the simulation. Idempotent."""
@@ -370,6 +372,38 @@ class Sim:
         v_leader = libsumo.vehicle.getSpeed(leader_id)
         decel = libsumo.vehicle.getDecel(leader_id)
         return float(libsumo.vehicle.getFollowSpeed(EGO_ID, speed, gap, v_leader, decel, leader_id))
+
+    # ----------------------------------------------------------------------------- signals
+    def ego_next_signals(self) -> tuple[tuple[str, int, float, str], ...]:
+        """SUMO's next traffic lights on the ego's route, nearest first: ``(tls id, link index,
+        distance [m] from the front bumper to the stop line, link state char)``.
+
+        One ``vehicle.getNextTLS`` call, and none at all on a net without traffic lights (so
+        such nets cost nothing and behave exactly as before); empty with the ego not in SUMO.
+        """
+        if not self.has_signals:
+            return ()
+        try:
+            return tuple(libsumo.vehicle.getNextTLS(EGO_ID))
+        except libsumo.TraCIException:
+            return ()
+
+    def signal_states(self) -> dict[str, str]:
+        """Every traffic light's current link states (``getRedYellowGreenState``), by id."""
+        if not self.has_signals:
+            return {}
+        tls = libsumo.trafficlight
+        return {t: str(tls.getRedYellowGreenState(t)) for t in tls.getIDList()}
+
+    def signal_links(self) -> dict[str, tuple[str, ...]]:
+        """Each traffic light's incoming lane per link index (the stop line is its end)."""
+        if not self.has_signals:
+            return {}
+        tls = libsumo.trafficlight
+        return {
+            t: tuple(links[0][0] if links else "" for links in tls.getControlledLinks(t))
+            for t in tls.getIDList()
+        }
 
     def _read_vtype_decel(self, type_id: str) -> tuple[float, float]:
         """``decel`` and ``emergencyDecel`` of a vType, read from SUMO once and cached."""
