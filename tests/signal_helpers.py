@@ -25,10 +25,11 @@ ARM_M = 300.0
 class SignalNet:
     net: Path
     programme: Path  # additional file with the tlLogic (pass as sumo_args ["-a", programme])
-    stop_line_x: float  # x of the ego approach's stop line [m]
+    stop_line_x: float  # x of the ego approach's stop line [m] (netconvert shifts the net)
     red_s: float
     green_s: float
     amber_s: float
+    start_x: float  # x of the ego approach's start [m]
 
 
 def build_signal_net(
@@ -79,7 +80,8 @@ def build_signal_net(
         return "".join(ego if i in ego_links else other for i in range(n_links))
 
     phases = [
-        (red_s, state("r", "G")),
+        (red_s - amber_s, state("r", "G")),
+        (amber_s, state("r", "y")),
         (green_s, state("G", "r")),
         (amber_s, state("y", "r")),
         (1000.0, state("r", "G")),
@@ -91,4 +93,6 @@ def build_signal_net(
         + "  </tlLogic>\n</additional>\n"
     )
     w_in = sumo_net.getEdge("w_in").getLane(0).getShape()
-    return SignalNet(net, programme, float(w_in[-1][0]), red_s, green_s, amber_s)
+    return SignalNet(
+        net, programme, float(w_in[-1][0]), red_s, green_s, amber_s, float(w_in[0][0])
+    )

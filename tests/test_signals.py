@@ -208,10 +208,21 @@ def test_signal_keys_on_a_net_without_traffic_lights(env_factory) -> None:
 @pytest.mark.sumo
 def test_signal_observation_on_the_crossing(crossing, env_factory) -> None:
     env = crossing_env(env_factory, crossing)
+    obs, info = env.reset(seed=0)  # the stop line 288 m ahead: out of range
+    assert obs[SIGNAL_STATE_KEY].tolist() == [0.0, 0.0, 0.0]
+    assert obs[SIGNAL_DISTANCE_KEY].tolist() == [SIGNAL_RANGE_M]
+    env.close()
+    env = env_factory(
+        str(crossing.net),
+        ego_route=list(EGO_ROUTE),
+        sumo_args=("-a", str(crossing.programme)),
+        ego_start_pos_m=150.0,
+    )
     obs, info = env.reset(seed=0)
     assert obs[SIGNAL_STATE_KEY].tolist() == [1.0, 0.0, 0.0]  # red
-    # ego centre at 2.3 m (rear bumper at 0): the front bumper 4.6 m from the start
-    assert obs[SIGNAL_DISTANCE_KEY][0] == pytest.approx(crossing.stop_line_x - 4.6, abs=0.2)
+    # rear bumper 150 m along the approach, front bumper 4.6 m further
+    want = crossing.stop_line_x - (crossing.start_x + 150.0 + 4.6)
+    assert obs[SIGNAL_DISTANCE_KEY][0] == pytest.approx(want, abs=0.2)
     assert info["signal_state"] == "red" and env.observation_space.contains(obs)
 
 
