@@ -4,13 +4,20 @@ Runs a controller (any name of ``drl_safety.controllers.CONTROLLER_NAMES``) for 
 episodes on one network, prints a summary and optionally writes one CSV row per episode. The
 metrics are those of the batch runs (``drl_safety.experiments.metrics``); episode ``i`` uses seed
 ``--seed + i``.
+
+Watching: ``--video out.gif`` (or ``.mp4``) records each episode headless
+(:class:`drl_safety.env.render.EpisodeRecorder`; with several episodes ``out_ep0.gif``,
+``out_ep1.gif``, ...); ``--gui`` runs the same episodes in ``sumo-gui`` through TraCI
+(:mod:`drl_safety.world.gui`), with a clear error where there is no display.
 """
 
 from __future__ import annotations
 
 import argparse
 import sys
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
+from contextlib import contextmanager
+from functools import partial
 from pathlib import Path
 from typing import Any
 
@@ -19,6 +26,7 @@ from tabulate import tabulate
 
 from drl_safety.controllers import CONTROLLER_NAMES, make_controller
 from drl_safety.env.driving_env import SumoDrivingEnv
+from drl_safety.env.render import EpisodeRecorder, check_video_path
 from drl_safety.errors import DrlSafetyError
 from drl_safety.experiments.metrics import METRIC_FIELDS
 from drl_safety.experiments.runner import run_episode
@@ -35,6 +43,7 @@ SUMMARY_FIELDS = (
     "laps",
     "off_road",
     "collision",
+    "red_light_entries",
 )
 
 
@@ -59,13 +68,60 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--max-steps", type=int, default=1000, help="time limit per episode [steps]")
     p.add_argument("--seed", type=int, default=0, help="seed of the first episode")
     p.add_argument("--out", type=Path, default=None, help="CSV with one row per episode")
+    p.add_argument(
+        "--video",
+        type=Path,
+        default=None,
+        help="record each episode headless to this .gif or .mp4 (several episodes: NAME_epI)",
+    )
+    p.add_argument(
+        "--video-every", type=int, default=1, help="keep every N-th step as a frame (default 1)"
+    )
+    p.add_argument(
+        "--gui", action="store_true", help="run the episodes in sumo-gui (TraCI; needs a display)"
+    )
+    p.add_argument(
+        "--gui-delay-ms",
+        type=int,
+        default=100,
+        help="sumo-gui delay per step [ms] (100: real time)",
+    )
     return p
+
+
+def video_paths(path: Path | None, episodes: int) -> list[Path | None]:
+    """The video file of each episode: ``path`` itself for one, ``STEM_epI.SUFFIX`` for more."""
+    if path is None:
+        return [None] * episodes
+    check_video_path(path)
+    if episodes == 1:
+        return [path]
+    return [path.with_name(f"{path.stem}_ep{i}{path.suffix}") for i in range(episodes)]
+
+
+@contextmanager
+def _backend(args: argparse.Namespace) -> Iterator[None]:
+    """sumo-gui through TraCI with ``--gui`` (display checked first), else libsumo."""
+    if not args.gui:
+        yield
+        return
+    from drl_safety.world.gui import traci_backend
+
+    with traci_backend(delay_ms=args.gui_delay_ms):
+        yield
 
 
 def evaluate(args: argparse.Namespace) -> pd.DataFrame:
     """Run the episodes described by ``args``; one row per episode."""
     if args.episodes < 1:
         raise ValueError(f"--episodes must be >= 1, got {args.episodes}")
+    if args.video_every < 1:
+        raise ValueError(f"--video-every must be >= 1, got {args.video_every}")
+    videos = video_paths(args.video, args.episodes)
+    if args.gui:
+        from drl_safety.world.gui import require_display
+
+        require_display()  # before anything is built
     controller = make_controller(args.controller, policy_path=args.policy)
     env = SumoDrivingEnv(
         net_file=args.net,
@@ -77,13 +133,27 @@ def evaluate(args: argparse.Namespace) -> pd.DataFrame:
         ego_driver="sumo" if getattr(controller, "requires_sumo_driver", False) else "python",
     )
     rows: list[dict[str, Any]] = []
-    try:
-        for episode in range(args.episodes):
-            seed = args.seed + episode
-            record, _ = run_episode(env, controller, seed=seed)
-            rows.append({"episode": episode, "seed": seed, "controller": args.controller, **record})
-    finally:
-        env.close()
+    with _backend(args):
+        try:
+            for episode, video in enumerate(videos):
+                seed = args.seed + episode
+                rec = EpisodeRecorder(
+                    caption=f"{args.controller} seed {seed}", every=args.video_every
+                )
+                record, _ = run_episode(
+                    env,
+                    controller,
+                    seed=seed,
+                    observer=None if video is None else partial(rec.capture, env),
+                )
+                rows.append(
+                    {"episode": episode, "seed": seed, "controller": args.controller, **record}
+                )
+                if video is not None:
+                    rec.save(video, fps=1.0 / (env.config.step_length * args.video_every))
+                    print(f"wrote {video} ({len(rec.frames)} frames)")
+        finally:
+            env.close()  # inside the backend: a TraCI simulation is closed through TraCI
     return pd.DataFrame(rows, columns=["episode", "seed", "controller", *METRIC_FIELDS])
 
 
@@ -107,7 +177,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     print(
         f"{args.controller}: {len(table)} episodes, mean distance {table['distance_m'].mean():.1f}"
         f" m, mean speed {table['mean_speed_mps'].mean():.2f} m/s, off-road "
-        f"{int(table['off_road'].sum())}, collisions {int(table['collision'].sum())}"
+        f"{int(table['off_road'].sum())}, collisions {int(table['collision'].sum())}, "
+        f"red-light entries {int(table['red_light_entries'].sum())}"
     )
     if args.out is not None:
         write_frame_atomic(table, args.out)

@@ -93,6 +93,4 @@ def build_signal_net(
         + "  </tlLogic>\n</additional>\n"
     )
     w_in = sumo_net.getEdge("w_in").getLane(0).getShape()
-    return SignalNet(
-        net, programme, float(w_in[-1][0]), red_s, green_s, amber_s, float(w_in[0][0])
-    )
+    return SignalNet(net, programme, float(w_in[-1][0]), red_s, green_s, amber_s, float(w_in[0][0]))

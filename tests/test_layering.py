@@ -75,7 +75,14 @@ def test_only_sim_imports_libsumo() -> None:
     users = sorted(
         str(p.relative_to(PKG)) for p in PKG.rglob("*.py") if {"libsumo", "traci"} & _roots(p)
     )
-    assert users == ["world/sim.py"]
+    assert users == ["world/gui.py", "world/sim.py"]
+
+
+def test_only_the_gui_runner_uses_traci() -> None:
+    """libsumo has no GUI: world/gui.py alone drives SUMO through TraCI (for sumo-gui)."""
+    users = sorted(str(p.relative_to(PKG)) for p in PKG.rglob("*.py") if "traci" in _roots(p))
+    assert users == ["world/gui.py"]
+    assert "libsumo" not in _roots(PKG / "world" / "gui.py")
 
 
 def test_leaves_import_only_numpy_and_stdlib() -> None:

@@ -21,6 +21,14 @@ finished episode appends its row to the CSV with one ``write`` + ``fsync``
 complete or absent; a torn last record is dropped when the file is next opened, and rerunning
 the same command runs only the missing keys (no duplicates). When every job is done the file is
 rewritten once, atomically, in job order. Same seed, same row (except ``wall_s``).
+
+Videos: ``--video-dir D --video-rows 'scenario=city,seed=3;controller=tracking+shield'``
+records the episodes of the selected rows headless (:class:`drl_safety.env.render.EpisodeRecorder`)
+to ``D/<scenario>__<controller>__<seed>.gif`` (``--video-format mp4``). A selection is
+``;``-separated selectors, each ``,``-separated ``key=value`` pairs over ``scenario``,
+``controller`` and ``seed`` that must all hold (``all``: every row); a row is selected when any
+selector holds. A selected row already in ``--out`` whose video is missing runs again (same
+seed, same row), so videos can be made from a finished batch.
 """
 
 from __future__ import annotations
@@ -34,6 +42,7 @@ import sys
 from collections import deque
 from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
 from dataclasses import dataclass
+from functools import partial
 from pathlib import Path
 from typing import Any
 
@@ -103,6 +112,7 @@ class Job:
     seed: int
     policy_path: Path | None = None
     trace_path: Path | None = None
+    video_path: Path | None = None
 
     @property
     def key(self) -> Key:
@@ -124,14 +134,25 @@ def run_job(job: Job) -> dict[str, Any]:
     scenario = job.scenario.for_seed(job.seed)
     controller = make_controller_for(scenario, job.controller_name, job.policy_path)
     env = make_env_for(scenario, controller)
+    recorder = None
+    if job.video_path is not None:
+        from drl_safety.env.render import EpisodeRecorder
+
+        recorder = EpisodeRecorder(caption=f"{job.controller} {scenario.name} seed {job.seed}")
     try:
         record, trace = run_episode(
-            env, controller, seed=job.seed, trace=job.trace_path is not None
+            env,
+            controller,
+            seed=job.seed,
+            trace=job.trace_path is not None,
+            observer=None if recorder is None else partial(recorder.capture, env),
         )
     finally:
         env.close()
     if trace is not None and job.trace_path is not None:
         write_frame_atomic(trace, job.trace_path)
+    if recorder is not None and job.video_path is not None:
+        recorder.save(job.video_path, fps=1.0 / scenario.step_length_s)
     return record
 
 
@@ -343,23 +364,90 @@ def make_jobs(
     *,
     policy_path: Path | None = None,
     traces_dir: Path | None = None,
+    videos: VideoSpec | None = None,
 ) -> list[Job]:
-    """Scenarios x controllers x seeds (``seeds`` None: each scenario's own seeds)."""
+    """Scenarios x controllers x seeds (``seeds`` None: each scenario's own seeds); ``videos``:
+    which of them to record, and where (ConfigError for a selector that selects none)."""
     jobs: list[Job] = []
     for scenario in scenarios:
         for name in controllers:
             for seed in scenario.seeds if seeds is None else seeds:
-                trace = None
+                trace = video = None
                 if traces_dir is not None:
                     trace = traces_dir / trace_name(scenario.name, name, seed)
-                jobs.append(Job(scenario, name, name, seed, policy_path, trace))
+                if videos is not None and videos.selects(scenario.name, name, seed):
+                    video = videos.folder / trace_name(scenario.name, name, seed, videos.suffix)
+                jobs.append(Job(scenario, name, name, seed, policy_path, trace, video))
+    if videos is not None:
+        videos.check_used(jobs)
     return jobs
 
 
-def trace_name(scenario: str, controller: str, seed: int) -> str:
-    """File name of a trace: ``<scenario>__<controller>__<seed>.csv`` (unsafe characters -> _)."""
+#: Keys a ``--video-rows`` selector may name.
+VIDEO_KEYS = ("scenario", "controller", "seed")
+
+
+@dataclass(frozen=True)
+class VideoSpec:
+    """Which rows to record (``--video-rows``, module docstring), into ``folder``, as
+    ``suffix`` (``.gif`` or ``.mp4``)."""
+
+    folder: Path
+    selectors: tuple[tuple[tuple[str, str], ...], ...]  # () selector: every row
+    suffix: str = ".gif"
+
+    @classmethod
+    def parse(cls, folder: Path, text: str, video_format: str = "gif") -> VideoSpec:
+        """From ``--video-dir``, ``--video-rows`` and ``--video-format``; ConfigError naming the
+        bad part."""
+        from drl_safety.env.render import check_video_path
+
+        suffix = f".{video_format.lower()}"
+        try:
+            check_video_path(Path(f"video{suffix}"))
+        except ValueError as err:
+            raise ConfigError("batch", "--video-format", video_format, str(err)) from None
+        if text.strip() == "all":
+            return cls(Path(folder), ((),), suffix)
+        selectors = []
+        for part in (p.strip() for p in text.split(";")):
+            pairs = []
+            for item in (i.strip() for i in part.split(",")):
+                key, eq, value = item.partition("=")
+                if not eq or key.strip() not in VIDEO_KEYS or not value.strip():
+                    raise ConfigError(
+                        "batch",
+                        "--video-rows",
+                        item,
+                        f"need key=value with a key of {VIDEO_KEYS}, or 'all'",
+                    )
+                pairs.append((key.strip(), value.strip()))
+            selectors.append(tuple(pairs))
+        return cls(Path(folder), tuple(selectors), suffix)
+
+    def selects(self, scenario: str, controller: str, seed: int) -> bool:
+        """Whether the row (scenario, controller label, seed) is selected."""
+        row = {"scenario": scenario, "controller": controller, "seed": str(seed)}
+        return any(all(row[k] == v for k, v in sel) for sel in self.selectors)
+
+    def check_used(self, jobs: Sequence[Job]) -> None:
+        """ConfigError for a selector that selects no job (a typo would record nothing)."""
+        for sel in self.selectors:
+            if not any(all(_job_value(j, k) == v for k, v in sel) for j in jobs):
+                text = ",".join(f"{k}={v}" for k, v in sel)
+                raise ConfigError("batch", "--video-rows", text, "selects no episode of this batch")
+
+
+def _job_value(job: Job, key: str) -> str:
+    """A job's scenario name, controller label or seed as text."""
+    return {"scenario": job.scenario.name, "controller": job.controller, "seed": str(job.seed)}[key]
+
+
+def trace_name(scenario: str, controller: str, seed: int, suffix: str = ".csv") -> str:
+    """File name of a trace: ``<scenario>__<controller>__<seed>.csv`` (unsafe characters -> _);
+    of a video with ``suffix`` ``.gif`` or ``.mp4``."""
     safe = "".join(c if c.isalnum() or c in "+-_.[],=" else "_" for c in controller)
-    return f"{scenario}__{safe}__{seed}.csv"
+    return f"{scenario}__{safe}__{seed}{suffix}"
 
 
 def job_weights(job: Job) -> tuple[float, float, float]:
@@ -416,7 +504,12 @@ def run_batch(
     if len(set(keys)) != len(keys):
         raise ValueError("duplicate (scenario, controller, seed) jobs")
     with ResultsFile(out) as results:
-        todo = [job for job in jobs if job.key not in results.rows]
+        todo = [
+            job
+            for job in jobs
+            if job.key not in results.rows
+            or (job.video_path is not None and not job.video_path.exists())
+        ]
         weights: dict[tuple[str, str], tuple[float, float, float]] = {}
         for job in todo:
             pair = (job.scenario.name, job.controller)
@@ -524,10 +617,34 @@ def build_parser() -> argparse.ArgumentParser:
         default=None,
         help="DDPG policy folder for ddpg/blend/adaptive (default: the shipped one)",
     )
+    p.add_argument(
+        "--video-dir",
+        type=Path,
+        default=None,
+        help="folder for videos <scenario>__<controller>__<seed>.gif of the --video-rows",
+    )
+    p.add_argument(
+        "--video-rows",
+        default=None,
+        help="rows to record: 'scenario=S,seed=3;controller=C' (';' = or, ',' = and) or 'all'",
+    )
+    p.add_argument("--video-format", choices=("gif", "mp4"), default="gif")
     p.add_argument("--backend", choices=("local", "ray"), default="local")
     p.add_argument("--ray-address", default=None, help="address of a running Ray cluster")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     return p
+
+
+def video_spec(args: argparse.Namespace) -> VideoSpec | None:
+    """The ``--video-*`` options (both or neither of --video-dir and --video-rows)."""
+    if (args.video_dir is None) != (args.video_rows is None):
+        given = "--video-dir" if args.video_rows is None else "--video-rows"
+        raise ConfigError(
+            "batch", given, args.video_dir or args.video_rows, "needs --video-dir and --video-rows"
+        )
+    if args.video_dir is None:
+        return None
+    return VideoSpec.parse(args.video_dir, args.video_rows, args.video_format)
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -542,7 +659,12 @@ def main(argv: Sequence[str] | None = None) -> int:
         scenarios = load_scenarios(args.scenarios)
         seeds = None if args.seeds is None else list(range(args.seeds))
         jobs = make_jobs(
-            scenarios, controllers, seeds, policy_path=args.policy, traces_dir=args.traces
+            scenarios,
+            controllers,
+            seeds,
+            policy_path=args.policy,
+            traces_dir=args.traces,
+            videos=video_spec(args),
         )
         with make_pool(
             args.backend, args.workers, timeout_s=args.timeout_s, ray_address=args.ray_address

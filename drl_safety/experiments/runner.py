@@ -8,7 +8,7 @@
 from __future__ import annotations
 
 import os
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from typing import Any
 
 import gymnasium as gym
@@ -87,6 +87,7 @@ def run_episode(
     seed: int,
     max_steps: int | None = None,
     trace: bool = False,
+    observer: Callable[[], None] | None = None,
 ) -> tuple[dict[str, Any], pd.DataFrame | None]:
     """Run one episode and return its metrics record (and per-step trace if ``trace``).
 
@@ -95,6 +96,8 @@ def run_episode(
     The record has the keys of :data:`drl_safety.experiments.metrics.METRIC_FIELDS`; the trace
     has one row per step with the info values (t_s, x_m, y_m, speed_mps, lane_offset_m, ...),
     the action (action_steer, action_accel), the reward and every command of ``last_commands``.
+    ``observer`` is called after the reset and after every step (e.g. a video recorder's
+    capture).
     """
     if max_steps is not None and max_steps < 1:
         raise ValueError(f"max_steps must be >= 1 or None, got {max_steps}")
@@ -102,6 +105,8 @@ def run_episode(
     obs, info = env.reset(seed=seed)
     metrics = EpisodeMetrics()
     metrics.start(info)
+    if observer is not None:
+        observer()
     rows: list[dict[str, Any]] = []
     done = False
     while not done and (max_steps is None or metrics.steps < max_steps):
@@ -112,6 +117,8 @@ def run_episode(
         metrics.update(info, obs=acted_on, commands=commands)
         if trace:
             rows.append(_trace_row(info, action, float(reward), commands))
+        if observer is not None:
+            observer()
         done = terminated or truncated
     return metrics.record(), pd.DataFrame(rows) if trace else None
 

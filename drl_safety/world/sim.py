@@ -125,6 +125,7 @@ class Sim:
         self._vtype_decel: dict[str, tuple[float, float]] = {}  # vType -> (decel, emergency)
         self._decel_override: dict[str, tuple[float, float]] = {}  # vehicle -> set_decel's
         self.has_signals = False  # the net has traffic lights (read at start)
+        self._signal_links: dict[str, tuple[str, ...]] | None = None
 
     # ----------------------------------------------------------------------------- lifecycle
     def start(
@@ -182,6 +183,7 @@ class Sim:
         self._decel_override.clear()
         self.step_length = float(step_length)
         self.has_signals = libsumo.trafficlight.getIDCount() > 0
+        self._signal_links = None
 
     def close(self) -> None:
         """End the simulation. Idempotent."""
@@ -396,14 +398,17 @@ class Sim:
         return {t: str(tls.getRedYellowGreenState(t)) for t in tls.getIDList()}
 
     def signal_links(self) -> dict[str, tuple[str, ...]]:
-        """Each traffic light's incoming lane per link index (the stop line is its end)."""
+        """Each traffic light's incoming lane per link index (the stop line is its end); read
+        once per simulation."""
         if not self.has_signals:
             return {}
-        tls = libsumo.trafficlight
-        return {
-            t: tuple(links[0][0] if links else "" for links in tls.getControlledLinks(t))
-            for t in tls.getIDList()
-        }
+        if self._signal_links is None:
+            tls = libsumo.trafficlight
+            self._signal_links = {
+                t: tuple(links[0][0] if links else "" for links in tls.getControlledLinks(t))
+                for t in tls.getIDList()
+            }
+        return self._signal_links
 
     def _read_vtype_decel(self, type_id: str) -> tuple[float, float]:
         """``decel`` and ``emergencyDecel`` of a vType, read from SUMO once and cached."""
