@@ -10,8 +10,10 @@ a fixed signal programme for the ego's approach (edge ``w_in``, then ``e_out``):
 from __future__ import annotations
 
 import subprocess
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import sumolib
 
@@ -94,3 +96,12 @@ def build_signal_net(
     )
     w_in = sumo_net.getEdge("w_in").getLane(0).getShape()
     return SignalNet(net, programme, float(w_in[-1][0]), red_s, green_s, amber_s, float(w_in[0][0]))
+
+
+def crossing_env(make: Callable[..., Any], net: SignalNet, **kwargs: Any) -> Any:
+    """An env (built by ``make``, e.g. the ``env_factory`` fixture) driving the ego along
+    EGO_ROUTE on ``net`` with its programme; ``kwargs`` override ego_speed 10, max_steps 700."""
+    options = {"ego_speed": 10.0, "max_steps": 700} | kwargs
+    return make(
+        str(net.net), ego_route=list(EGO_ROUTE), sumo_args=("-a", str(net.programme)), **options
+    )

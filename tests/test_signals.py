@@ -8,7 +8,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from signal_helpers import EGO_ROUTE, build_signal_net
+from signal_helpers import build_signal_net, crossing_env
 
 from drl_safety.controllers import ConstantController, ShieldConfig, make_controller
 from drl_safety.controllers.config import TrackingConfig
@@ -151,16 +151,6 @@ def crossing(tmp_path_factory: pytest.TempPathFactory):
     return build_signal_net(tmp_path_factory.mktemp("signal_net"))
 
 
-def crossing_env(env_factory, crossing):
-    return env_factory(
-        str(crossing.net),
-        ego_route=list(EGO_ROUTE),
-        sumo_args=("-a", str(crossing.programme)),
-        ego_speed=10.0,
-        max_steps=700,
-    )
-
-
 @pytest.mark.sumo
 @pytest.mark.parametrize("name", ["tracking", "tracking+shield", "blend+shield"])
 def test_controllers_stop_at_red_and_go_on_green(name: str, crossing, env_factory) -> None:
@@ -172,7 +162,7 @@ def test_controllers_stop_at_red_and_go_on_green(name: str, crossing, env_factor
     # it waits: standing, front bumper 0.5-2 m before the stop line, while red
     waiting = red[red["speed_mps"] < 0.1]
     assert len(waiting) > 50
-    assert waiting["signal_distance_m"].between(0.5, 2.0).all()
+    assert waiting["signal_distance_m"].between(0.9, 2.0).all()
     assert red["signal_distance_m"].min() > 0.5
     # it crosses once green and drives to the end of its route
     assert record["red_light_entries"] == 0
@@ -212,12 +202,7 @@ def test_signal_observation_on_the_crossing(crossing, env_factory) -> None:
     assert obs[SIGNAL_STATE_KEY].tolist() == [0.0, 0.0, 0.0]
     assert obs[SIGNAL_DISTANCE_KEY].tolist() == [SIGNAL_RANGE_M]
     env.close()
-    env = env_factory(
-        str(crossing.net),
-        ego_route=list(EGO_ROUTE),
-        sumo_args=("-a", str(crossing.programme)),
-        ego_start_pos_m=150.0,
-    )
+    env = crossing_env(env_factory, crossing, ego_start_pos_m=150.0)
     obs, info = env.reset(seed=0)
     assert obs[SIGNAL_STATE_KEY].tolist() == [1.0, 0.0, 0.0]  # red
     # rear bumper 150 m along the approach, front bumper 4.6 m further
@@ -229,3 +214,29 @@ def test_signal_observation_on_the_crossing(crossing, env_factory) -> None:
 def test_signal_net_helper_puts_the_stop_line_where_expected(crossing) -> None:
     assert Path(crossing.net).is_file()
     assert 280.0 < crossing.stop_line_x < 300.0
+
+
+@pytest.mark.sumo
+@pytest.mark.parametrize("name", ["tracking", "tracking+shield"])
+@pytest.mark.parametrize(("green_s", "stops"), [(15.2, True), (18.1, False)])
+def test_amber_stop_only_when_comfortable(
+    name: str, green_s: float, stops: bool, tmp_path: Path, env_factory
+) -> None:
+    """At 13.5 m/s, 4.5 m/s^2 stops within 20.4 m (+1 m margin): amber about 50 m before the
+    line -> stop (and wait through the red); about 10 m before -> go on, crossing on amber."""
+    net = build_signal_net(tmp_path, red_s=3.1, green_s=green_s)
+    amber_at = net.red_s + green_s
+    env = crossing_env(env_factory, net)
+    record, trace = run_episode(env, make_controller(name), seed=0, trace=True)
+    assert trace is not None
+    at_amber = trace[trace["t_s"] >= amber_at + 0.15].iloc[0]
+    assert at_amber["signal_state"] == "amber"
+    assert (40.0 < at_amber["signal_distance_m"] < 60.0) == stops
+    assert record["red_light_entries"] == 0
+    crossed = trace.loc[trace["x_m"] > net.stop_line_x, "t_s"]
+    if stops:
+        assert crossed.empty and trace["speed_mps"].iloc[-1] < 0.1
+        moving = trace[trace["speed_mps"] > 1.0]  # (the model reports braking at a stand)
+        assert -moving["long_accel_mps2"].min() < 4.5 + 1.0  # a comfortable stop
+    else:
+        assert amber_at < crossed.min() < amber_at + net.amber_s

@@ -10,7 +10,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from PIL import Image
-from signal_helpers import EGO_ROUTE, build_signal_net
+from signal_helpers import build_signal_net, crossing_env
 
 from drl_safety import evaluate
 from drl_safety.controllers import make_controller
@@ -56,13 +56,7 @@ def crossing(tmp_path_factory: pytest.TempPathFactory):
 
 @pytest.mark.sumo
 def test_frames_follow_the_ego_zoom_with_speed_and_show_the_signal(crossing, env_factory) -> None:
-    env = env_factory(
-        str(crossing.net),
-        ego_route=list(EGO_ROUTE),
-        sumo_args=("-a", str(crossing.programme)),
-        ego_speed=10.0,
-        max_steps=400,
-    )
+    env = crossing_env(env_factory, crossing, max_steps=400)
     rec = EpisodeRecorder()
     frames: dict[str, np.ndarray] = {}
 
@@ -133,13 +127,7 @@ def test_the_traci_path_drives_the_same_episode(crossing, env_factory) -> None:
     """What --gui runs, with the plain sumo binary (no window): the same record as libsumo."""
 
     def episode() -> dict:
-        env = env_factory(
-            str(crossing.net),
-            ego_route=list(EGO_ROUTE),
-            sumo_args=("-a", str(crossing.programme)),
-            ego_speed=10.0,
-            max_steps=300,
-        )
+        env = crossing_env(env_factory, crossing, max_steps=300)
         try:
             return run_episode(env, make_controller("tracking+shield"), seed=3)[0]
         finally:

@@ -29,8 +29,11 @@ where :class:`~drl_safety.controllers.signals.SignalStop` says stop (red; amber 
 ``signal_decel_mps2`` suffices), the target is capped by the braking profile
 ``sqrt(2 b max(D - t_lead v, 0))`` to the stop point ``D`` (``signal_margin_m`` before the stop
 line), ``b = signal_decel_mps2``, ``t_lead = SIGNAL_LEAD_S``: the speed law lags its target by
-about that much. Simulated with the default vehicle from 3-14 m/s the car stands 0.05-0.3 m
-short of the stop point. Without a signal asking to stop the commands are those above.
+about that much; within SIGNAL_STAND_M of the stop point the target is 0 (no creeping up to
+it). Simulated with the default vehicle (stops from 5-13.5 m/s, 15-50 m ahead) the car
+stands 0.4-0.45 m short of the stop point, braking at most 3.7-4.9 m/s^2 above 1 m/s (0.3 s
+lead: 8.9, the lag caught up by a late hard brake). Without a signal asking to stop the
+commands are those above.
 """
 
 from __future__ import annotations
@@ -45,7 +48,9 @@ from drl_safety.controllers.config import TrackingConfig
 from drl_safety.controllers.signals import SignalStop
 
 #: Lead [s] of the stopping profile over the speed law's lag (module docstring).
-SIGNAL_LEAD_S = 0.3
+SIGNAL_LEAD_S = 0.6
+#: Within this distance [m] of the stop point the tracker's target speed is 0.
+SIGNAL_STAND_M = 0.5
 
 
 def tracking_steering(heading_error_rad: float, lane_offset_m: float, cfg: TrackingConfig) -> float:
@@ -73,7 +78,8 @@ def tracking_commands(
         v_target *= cfg.slow_factor
     if stop_m is not None:
         room = max(stop_m - SIGNAL_LEAD_S * max(speed_mps, 0.0), 0.0)
-        v_target = min(v_target, math.sqrt(2.0 * cfg.signal_decel_mps2 * room))
+        v_stop = 0.0 if stop_m < SIGNAL_STAND_M else math.sqrt(2.0 * cfg.signal_decel_mps2 * room)
+        v_target = min(v_target, v_stop)
     tau = cfg.k_v * (v_target - speed_mps) / max(v_target, 1.0)
     return clip_unit(delta), clip_unit(tau)
 
