@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import math
 import os
+import weakref
 from collections.abc import Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -28,6 +29,7 @@ from drl_safety.world.geometry import rect_corners
 
 if TYPE_CHECKING:
     from drl_safety.env.driving_env import SumoDrivingEnv
+    from drl_safety.world.road import Road
 
 SIZE_PX = 400  # image width and height [px]
 VIEW_M = 120.0  # side of the square view at 10 m/s [m] (the old fixed view)
@@ -122,6 +124,61 @@ def _status_text(info: dict[str, Any], speed: float) -> str:
     return f"{text} [{end}]" if end else text
 
 
+class _Sketch:
+    """What a frame draws of a road, precomputed once per road: the normal lanes' centrelines
+    with their bounding boxes, and (once per simulation) every stop line of every traffic light
+    as a segment across its lane."""
+
+    def __init__(self, road: Road) -> None:
+        self.road = road
+        self.lanes = [
+            shp for info, shp in zip(road.lanes, road.lane_shapes, strict=True) if not info.internal
+        ]
+        self.boxes = np.array(
+            [(s[:, 0].min(), s[:, 1].min(), s[:, 0].max(), s[:, 1].max()) for s in self.lanes]
+        ).reshape(-1, 4)
+        self._links_of: int | None = None  # id of the links table the stop lines come from
+        self.stop_lines: list[tuple[str, int, NDArray[np.float64]]] = []  # tls, link, (2, 2)
+
+    def visible_lanes(self, box: tuple[float, ...]) -> list[NDArray[np.float64]]:
+        """Centrelines whose bounding box overlaps ``box`` (x0, y0, x1, y1)."""
+        b = self.boxes
+        hit = (b[:, 0] <= box[2]) & (b[:, 2] >= box[0]) & (b[:, 1] <= box[3]) & (b[:, 3] >= box[1])
+        return [self.lanes[i] for i in np.flatnonzero(hit).tolist()]
+
+    def update_stop_lines(self, links: dict[str, tuple[str, ...]]) -> None:
+        """The stop-line segments of ``links`` (the sim's table; rebuilt when it changes)."""
+        if self._links_of == id(links):
+            return
+        self._links_of = id(links)
+        road = self.road
+        self.stop_lines = []
+        for tls_id, lanes in links.items():
+            for k, lane_id in enumerate(lanes):
+                i = road.lane_index.get(lane_id)
+                if i is None:
+                    continue
+                shp = road.lane_shapes[i]
+                (ax, ay), (bx, by) = shp[-2], shp[-1]
+                h = math.atan2(by - ay, bx - ax)
+                w = 0.5 * road.lanes[i].width
+                nx, ny = -math.sin(h) * w, math.cos(h) * w
+                self.stop_lines.append(
+                    (tls_id, k, np.array([[bx - nx, by - ny], [bx + nx, by + ny]]))
+                )
+
+
+_SKETCHES: weakref.WeakKeyDictionary[Road, _Sketch] = weakref.WeakKeyDictionary()
+
+
+def _sketch(road: Road) -> _Sketch:
+    """The road's :class:`_Sketch` (built on first use)."""
+    sketch = _SKETCHES.get(road)
+    if sketch is None:
+        sketch = _SKETCHES[road] = _Sketch(road)
+    return sketch
+
+
 def _draw_road(
     draw: ImageDraw.ImageDraw, env: SumoDrivingEnv, box: tuple[float, ...], px: Any
 ) -> None:
@@ -133,24 +190,8 @@ def _draw_road(
         draw.polygon(px(np.asarray(g.exterior.coords)), fill=ROAD)
         for ring in g.interiors:
             draw.polygon(px(np.asarray(ring.coords)), fill=GRASS)
-    x0, y0, x1, y1 = box
-    for info, shp in zip(env.road.lanes, env.road.lane_shapes, strict=True):
-        if info.internal:
-            continue
-        inside = (shp[:, 0] >= x0) & (shp[:, 0] <= x1) & (shp[:, 1] >= y0) & (shp[:, 1] <= y1)
-        if inside.any() or _crosses(shp, box):
-            draw.line(px(shp), fill=LANE, width=1)
-
-
-def _crosses(shp: NDArray[np.float64], box: tuple[float, ...]) -> bool:
-    """Whether a polyline's bounding box overlaps the view (a lane passing through it)."""
-    x0, y0, x1, y1 = box
-    return bool(
-        shp[:, 0].min() <= x1
-        and shp[:, 0].max() >= x0
-        and shp[:, 1].min() <= y1
-        and shp[:, 1].max() >= y0
-    )
+    for shp in _sketch(env.road).visible_lanes(box):
+        draw.line(px(shp), fill=LANE, width=1)
 
 
 def _draw_signals(
@@ -160,22 +201,20 @@ def _draw_signals(
     if not env.sim.running or not env.sim.has_signals:
         return
     x0, y0, x1, y1 = box
-    road = env.road
-    links = env.sim.signal_links()
-    for tls_id, state in env.sim.signal_states().items():
-        for lane_id, char in zip(links.get(tls_id, ()), state, strict=False):
-            i = road.lane_index.get(lane_id)
-            if i is None:
-                continue
-            shp = road.lane_shapes[i]
-            (ax, ay), (bx, by) = shp[-2], shp[-1]
-            if not (x0 <= bx <= x1 and y0 <= by <= y1):
-                continue
-            h = math.atan2(by - ay, bx - ax)
-            w = 0.5 * road.lanes[i].width
-            nx, ny = -math.sin(h) * w, math.cos(h) * w
-            line = np.array([[bx - nx, by - ny], [bx + nx, by + ny]])
-            draw.line(px(line), fill=SIGNAL_COLOURS[signal_state(char)], width=width)
+    sketch = _sketch(env.road)
+    sketch.update_stop_lines(env.sim.signal_links())
+    visible = [
+        (tls_id, k, seg)
+        for tls_id, k, seg in sketch.stop_lines
+        if x0 <= seg[0, 0] <= x1 and y0 <= seg[0, 1] <= y1
+    ]
+    if not visible:
+        return
+    states = env.sim.signal_states()
+    for tls_id, k, seg in visible:
+        state = states.get(tls_id, "")
+        if k < len(state):
+            draw.line(px(seg), fill=SIGNAL_COLOURS[signal_state(state[k])], width=width)
 
 
 class EpisodeRecorder:
