@@ -1,6 +1,6 @@
 """Time of one headless video frame (drl_safety.env.render.render_frame) on a signalised grid.
 
-Builds a 6 x 6 grid city with netgenerate (150 m blocks, 2 lanes, traffic lights guessed: 32),
+Builds the tests' 6 x 6 grid city (tests/signal_helpers.py: netgenerate, 32 traffic lights),
 drives the ego 30 steps along a row, then times ``render_frame`` (median of 5 runs of 20
 frames) and, for scale, one env step.
 
@@ -10,7 +10,7 @@ frames) and, for scale, one env step.
 from __future__ import annotations
 
 import statistics
-import subprocess
+import sys
 import tempfile
 import time
 from pathlib import Path
@@ -19,19 +19,9 @@ import numpy as np
 
 from drl_safety.env.driving_env import SumoDrivingEnv
 from drl_safety.env.render import render_frame
-from drl_safety.world.sim import sumo_binary
 
-ROUTE = ["A2B2", "B2C2", "C2D2", "D2E2", "E2F2"]
-
-
-def build_grid(folder: Path) -> Path:
-    """The grid net (netgenerate from the same SUMO installation as the sumo binary)."""
-    net = folder / "grid.net.xml"
-    netgenerate = Path(sumo_binary()).with_name("netgenerate")
-    grid = ["--grid", "--grid.number", "6", "--grid.length", "150", "--default.lanenumber", "2"]
-    options = ["--tls.guess", "true", "--no-turnarounds", "true", "-o", str(net)]
-    subprocess.run([str(netgenerate), *grid, *options], check=True, capture_output=True)
-    return net
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
+from signal_helpers import GRID_ROUTE, build_grid
 
 
 def per_call(fn, n: int, runs: int = 5) -> float:
@@ -47,7 +37,7 @@ def per_call(fn, n: int, runs: int = 5) -> float:
 
 def main() -> None:
     with tempfile.TemporaryDirectory() as tmp:
-        env = SumoDrivingEnv(str(build_grid(Path(tmp))), ego_route=ROUTE, ego_speed=8.0)
+        env = SumoDrivingEnv(str(build_grid(Path(tmp))), ego_route=list(GRID_ROUTE), ego_speed=8.0)
         env.reset(seed=0)
         action = np.array([0.0, 0.3], np.float32)
         for _ in range(30):

@@ -21,6 +21,8 @@ from drl_safety.world.road_networks import netconvert_binary
 
 EGO_ROUTE = ("w_in", "e_out")
 ARM_M = 300.0
+#: Along row 2 of :func:`build_grid`'s 6 x 6 grid: four signalised crossings.
+GRID_ROUTE = ("A2B2", "B2C2", "C2D2", "D2E2", "E2F2")
 
 
 @dataclass(frozen=True)
@@ -105,3 +107,15 @@ def crossing_env(make: Callable[..., Any], net: SignalNet, **kwargs: Any) -> Any
     return make(
         str(net.net), ego_route=list(EGO_ROUTE), sumo_args=("-a", str(net.programme)), **options
     )
+
+
+def build_grid(out_dir: Path) -> Path:
+    """A 6 x 6 grid city by netgenerate (150 m blocks, 2 lanes each way, traffic lights guessed
+    by netconvert's rules: 32, with SUMO's default programmes)."""
+    out_dir.mkdir(parents=True, exist_ok=True)
+    net = out_dir / "grid.net.xml"
+    netgenerate = netconvert_binary().with_name("netgenerate")
+    grid = ["--grid", "--grid.number", "6", "--grid.length", "150", "--default.lanenumber", "2"]
+    options = ["--tls.guess", "true", "--no-turnarounds", "true", "-o", str(net)]
+    subprocess.run([str(netgenerate), *grid, *options], check=True, capture_output=True)
+    return net

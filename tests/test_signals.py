@@ -8,7 +8,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from signal_helpers import build_signal_net, crossing_env
+from signal_helpers import GRID_ROUTE, build_grid, build_signal_net, crossing_env
 
 from drl_safety.controllers import ConstantController, ShieldConfig, make_controller
 from drl_safety.controllers.config import TrackingConfig
@@ -240,3 +240,20 @@ def test_amber_stop_only_when_comfortable(
         assert -moving["long_accel_mps2"].min() < 4.5 + 1.0  # a comfortable stop
     else:
         assert amber_at < crossed.min() < amber_at + net.amber_s
+
+
+@pytest.mark.sumo
+@pytest.mark.parametrize(
+    ("name", "entries"), [("tracking+shield", 0), ("blend+shield", 0), ("ddpg", 4)]
+)
+def test_a_row_of_signals_on_a_grid_city(name: str, entries: int, tmp_path: Path, env_factory):
+    """netgenerate's grid, SUMO's default programmes, four signalised crossings in a row."""
+    env = env_factory(
+        str(build_grid(tmp_path)), ego_route=list(GRID_ROUTE), ego_speed=8.0, max_steps=1500
+    )
+    record, trace = run_episode(env, make_controller(name), seed=0, trace=True)
+    assert trace is not None
+    assert record["termination"] == "end_of_road" and record["collision"] == 0
+    assert record["red_light_entries"] == entries
+    red = trace[trace["signal_state"] == "red"]
+    assert (red["speed_mps"] < 0.1).any() == (entries == 0)  # the shielded ones wait at a red
