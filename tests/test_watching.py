@@ -5,6 +5,10 @@ itself driven with the plain ``sumo`` binary, which needs no display)."""
 from __future__ import annotations
 
 import csv
+import os
+import shutil
+import subprocess
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -30,6 +34,8 @@ from drl_safety.experiments.runner import run_episode
 from drl_safety.experiments.scenario import load_scenario
 from drl_safety.world import gui
 from drl_safety.world.sim import sumo_binary
+
+REPO = Path(__file__).resolve().parents[1]
 
 
 def test_view_extent_fits_the_speed() -> None:
@@ -209,3 +215,20 @@ def test_batch_video_options_come_together(scenario_file: Path, tmp_path: Path, 
     assert "needs --video-dir and --video-rows" in capsys.readouterr().err
     assert batch.main([*base, "--video-dir", str(tmp_path), "--video-rows", "seed=9"]) == 2
     assert "selects no episode" in capsys.readouterr().err
+
+
+@pytest.mark.sumo
+@pytest.mark.skipif(shutil.which("xvfb-run") is None, reason="needs xvfb-run (apt install xvfb)")
+def test_gui_under_a_virtual_display_runs_the_same_episode(tmp_path: Path) -> None:
+    """The real sumo-gui through TraCI in Xvfb: the same episode row as the headless run."""
+    args = ["--controller", "tracking+shield", "--net", "straight_1lane", "--ego-speed", "10"]
+    args += ["--max-steps", "60"]
+    headless, gui_csv = tmp_path / "headless.csv", tmp_path / "gui.csv"
+    assert evaluate.main([*args, "--out", str(headless)]) == 0
+    env = os.environ | {"PYTHONPATH": str(REPO)}
+    env.pop("DISPLAY", None)
+    cmd = ["xvfb-run", "-a", sys.executable, "-m", "drl_safety.evaluate", *args]
+    cmd += ["--gui", "--gui-delay-ms", "0", "--out", str(gui_csv)]
+    done = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=300, check=False)
+    assert done.returncode == 0, done.stdout + done.stderr
+    assert gui_csv.read_text() == headless.read_text()
