@@ -16,7 +16,13 @@ from drl_safety.controllers.shield import FLAG_NAMES, Shield
 from drl_safety.controllers.signals import SignalStop, read_signal, stopping_decel
 from drl_safety.controllers.tracking import TrackingController, tracking_commands
 from drl_safety.env.sensors import SIGNAL_DISTANCE_KEY, SIGNAL_RANGE_M, SIGNAL_STATE_KEY
-from drl_safety.env.signals import RedLightWatch, SignalAhead, signal_obs, signal_state
+from drl_safety.env.signals import (
+    RedLightWatch,
+    SignalAhead,
+    nearest_signal,
+    signal_obs,
+    signal_state,
+)
 from drl_safety.errors import ConfigError
 from drl_safety.experiments.metrics import EpisodeMetrics
 from drl_safety.experiments.runner import run_episode
@@ -58,6 +64,13 @@ def test_signal_obs_is_fixed_size_and_empty_without_a_signal() -> None:
     assert d.tolist() == [SIGNAL_RANGE_M] and s.tolist() == [0.0, 0.0, 0.0]
     d, s = signal_obs(SignalAhead(SIGNAL_RANGE_M + 1.0, "red", "c", 3))  # out of range: none
     assert s.sum() == 0.0 and read_signal({SIGNAL_DISTANCE_KEY: d, SIGNAL_STATE_KEY: s}) is None
+
+
+def test_nearest_signal_is_the_first_ahead_within_range() -> None:
+    entries = [("a", 0, -0.2, "r"), ("b", 2, 35.0, "y"), ("c", 1, 90.0, "G")]
+    assert nearest_signal(entries) == SignalAhead(35.0, "amber", "b", 2)
+    assert nearest_signal([("c", 1, 250.0, "r")]) is None  # beyond 200 m
+    assert nearest_signal([]) is None
 
 
 def test_red_light_watch_counts_a_crossing_on_red_only() -> None:

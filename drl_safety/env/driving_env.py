@@ -37,12 +37,11 @@ from drl_safety.env.sensors import (
     NEIGHBOURS_KEY,
     NEIGHBOURS_SHAPE,
     SIGNAL_DISTANCE_KEY,
-    SIGNAL_RANGE_M,
     SIGNAL_STATE_KEY,
     opponent_sectors,
     rangefinders,
 )
-from drl_safety.env.signals import RedLightWatch, SignalAhead, signal_obs
+from drl_safety.env.signals import RedLightWatch, SignalAhead, nearest_signal, signal_obs
 from drl_safety.env.spaces import observation_space
 from drl_safety.errors import ConfigError
 from drl_safety.world.events import LOOP_REPEATS, Event
@@ -424,13 +423,7 @@ class SumoDrivingEnv(gym.Env[Obs, NDArray[np.float32]]):
     def _signal(self, first: bool, vx: float) -> tuple[SignalAhead | None, bool]:
         """The next traffic light within SIGNAL_RANGE_M (drl_safety.env.signals) and whether
         the ego crossed a red stop line in this step (never at a reset)."""
-        sig = None
-        for tls_id, index, dist, char in self.sim.ego_next_signals():
-            if dist > SIGNAL_RANGE_M:
-                break
-            if dist >= 0.0:
-                sig = SignalAhead.from_sumo(tls_id, index, dist, char)
-                break
+        sig = nearest_signal(self.sim.ego_next_signals())
         if first:
             self._red_watch.reset(sig)
             return sig, False

@@ -19,6 +19,7 @@ times the step, plus :data:`CROSSING_TOLERANCE_M`), is no longer ahead of it.
 
 from __future__ import annotations
 
+from collections.abc import Iterable
 from dataclasses import dataclass
 
 import numpy as np
@@ -65,6 +66,19 @@ class SignalAhead:
     def from_sumo(cls, tls_id: str, link_index: int, distance_m: float, char: str) -> SignalAhead:
         """From one entry of SUMO's ``getNextTLS``."""
         return cls(float(distance_m), signal_state(char), str(tls_id), int(link_index))
+
+
+def nearest_signal(
+    entries: Iterable[tuple[str, int, float, str]], range_m: float = SIGNAL_RANGE_M
+) -> SignalAhead | None:
+    """The first signal ahead (distance >= 0) within ``range_m`` of SUMO's ``getNextTLS``
+    entries (nearest first: ``(tls id, link index, distance, state char)``), or None."""
+    for tls_id, index, dist, char in entries:
+        if dist > range_m:
+            return None
+        if dist >= 0.0:
+            return SignalAhead.from_sumo(tls_id, index, dist, char)
+    return None
 
 
 def signal_obs(
