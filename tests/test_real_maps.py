@@ -273,8 +273,9 @@ def test_begin_in_sumo_args_points_to_begin_s(city: Path) -> None:
 # ------------------------------------------------------------------------------- the route
 def test_tracker_follows_the_route_through_a_left_turn(city: Path, road: Road, env_factory):
     """From the right lane of 3#0 the tracker moves to the lane that turns left (SUMO's best
-    lane), turns on the internal lane leading to 9#0, then right onto 10#0: the route's end."""
-    env = env_factory(city, ego_route=LEFT_TURN, ego_lane=1, ego_speed=5.0, max_steps=600)
+    lane), turns on the internal lane leading to 9#0, then right onto 10#0: the route's end.
+    The turn is signalised and the tracker stops on red, hence the longer time limit."""
+    env = env_factory(city, ego_route=LEFT_TURN, ego_lane=1, ego_speed=5.0, max_steps=1500)
     # slow enough for the turns: the tracker does not brake for a curve ahead
     ctl = TrackingController(TrackingConfig(target_speed_mps=6.0))
     obs, info = env.reset(seed=0)
