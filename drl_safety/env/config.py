@@ -23,8 +23,9 @@ from drl_safety.world.traffic import TrafficSpec
 from drl_safety.world.vehicle import VehicleParams
 
 #: The rewards (``SumoDrivingEnv._reward``): the paper's speed along the lane axis, gym_torcs's
-#: with lateral and off-centre penalties, the same capped at the speed limit, route progress.
-Reward = Literal["paper", "gym_torcs", "gym_torcs_limit", "progress"]
+#: with lateral and off-centre penalties, the same capped at the speed limit, route progress,
+#: and lane_limit (drl_safety.env.rewards: the lane centre at the limit within the grip).
+Reward = Literal["paper", "gym_torcs", "gym_torcs_limit", "progress", "lane_limit"]
 REWARDS: tuple[str, ...] = typing.get_args(Reward)
 
 #: Who drives the ego: our vehicle model (the actions) or SUMO's own driver model.

@@ -31,6 +31,8 @@ from numpy.typing import NDArray
 
 from drl_safety.env.attribution import HISTORY_S, Attribution, RelState, classify
 from drl_safety.env.config import REWARDS, EnvConfig
+from drl_safety.env.lookahead import CurvatureAhead
+from drl_safety.env.rewards import REWARD_SCALE, lane_limit_terms
 from drl_safety.env.sensors import (
     N_NEIGHBOURS,
     NEIGHBOUR_RANGE_M,
@@ -47,9 +49,13 @@ from drl_safety.world.road import LaneInfo, LanePoint, Road, load_road
 from drl_safety.world.road_networks import resolve_net
 from drl_safety.world.sim import EGO_ID, NO_LEADER_SAFE_SPEED_MPS, Neighbours, Sim
 from drl_safety.world.traffic import TrafficGenerator
-from drl_safety.world.vehicle import VehicleModel, VehicleParams, VehicleState
+from drl_safety.world.vehicle import (
+    VehicleModel,
+    VehicleParams,
+    VehicleState,
+    lateral_accel_limit,
+)
 
-REWARD_SCALE = 3.6 / 150.0  # the paper: speed [km/h] / 150 -> one-step reward in about [0, 2]
 CONTACT_CHECK_M = 1.0  # exact footprint test for pairs closer than this (parallel estimate) [m]
 _NO_COLLISION: dict[str, Any] = {
     "collision_kind": None,
@@ -699,6 +705,7 @@ class SumoDrivingEnv(gym.Env[Obs, NDArray[np.float32]]):
             "laneWidth": np.array([lane.width], f32),
             "speedLimit": np.array([lane.speed], f32),
             "sumoSafeSpeed": np.array([frame.safe_speed], f32),
+            "curvatureAhead": self._curvature_ahead(frame).astype(f32),
             NEIGHBOURS_KEY: (
                 frame.neighbours_obs
                 if frame.neighbours_obs is not None
@@ -707,6 +714,13 @@ class SumoDrivingEnv(gym.Env[Obs, NDArray[np.float32]]):
         }
         self.last_obs = obs
         return obs
+
+    def _curvature_ahead(self, frame: StepFrame) -> NDArray[np.float64]:
+        """The route lane's curvature ahead of the car (env.lookahead), profiles built once."""
+        ahead = getattr(self, "_lookahead", None)
+        if ahead is None or ahead.route is not self.route:
+            ahead = self._lookahead = CurvatureAhead(self.road, self.route)
+        return ahead.at(self._coord or 0.0, frame.lane.index)
 
     def _reward(self, frame: StepFrame) -> tuple[float, dict[str, float]]:
         """The step's reward (0 at a reset) and its named terms."""
@@ -724,6 +738,16 @@ class SumoDrivingEnv(gym.Env[Obs, NDArray[np.float32]]):
             return {"speed_along_axis": frame.v_axis * REWARD_SCALE}
         assert self.state is not None
         vx, angle = self.state.vx, frame.lane_err
+        if name == "lane_limit":
+            return lane_limit_terms(
+                frame.v_axis,
+                frame.lane.speed,
+                frame.lane_point.lateral,
+                vx,
+                angle,
+                self.state.ay,
+                lateral_accel_limit(self.params),
+            )
         if name in ("gym_torcs", "gym_torcs_limit"):
             along = vx * math.cos(angle)
             if name == "gym_torcs_limit":

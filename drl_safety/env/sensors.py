@@ -79,6 +79,8 @@ OBS_LAYOUT: dict[str, tuple[int, float, float, float]] = {
     "laneWidth": (1, 0.0, np.inf, 3.2),
     "speedLimit": (1, 0.0, np.inf, 50.0),
     "sumoSafeSpeed": (1, 0.0, np.inf, 50.0),
+    # curvature [1/m] of the route lane at 0, 25, 50, 100, 150 m ahead (env.lookahead)
+    "curvatureAhead": (5, -np.inf, np.inf, 0.02),
     NEIGHBOURS_KEY: (N_NEIGHBOURS * len(NEIGHBOUR_COLUMNS), -np.inf, np.inf, SENSOR_RANGE_M),
 }
 #: Keys whose observation is not a vector.
@@ -207,7 +209,7 @@ def mirror_map(
             (tuple(fan), focus_deg),
             "mirroring needs a fan symmetric about the heading and focus 0",
         )
-    flip = {"speedY", "trackPos", "angle", "laneOffset", "laneHeadingError"}
+    flip = {"speedY", "trackPos", "angle", "laneOffset", "laneHeadingError", "curvatureAhead"}
     perm: list[int] = []
     sign: list[float] = []
     start = 0

@@ -53,7 +53,7 @@ from dataclasses import dataclass, field
 from datetime import datetime
 from pathlib import Path
 from types import FrameType
-from typing import Any
+from typing import Any, Literal
 
 import gymnasium as gym
 import numpy as np
@@ -68,7 +68,8 @@ from drl_safety.agents import (
     load_agent,
     save_checkpoint,
 )
-from drl_safety.config import read_toml
+from drl_safety.config import Config, param, read_toml
+from drl_safety.env.presets import preset_keys
 from drl_safety.errors import CheckpointError, ConfigError
 from drl_safety.io import AppendCsv, atomic_path, atomic_write_text
 
@@ -97,10 +98,10 @@ SUMO_ENV_DEFAULTS: dict[str, Any] = {
     "ego_speed": 5.0,  # ...at a speed uniform in [5, 20] m/s [m/s]
     "ego_speed_max": 20.0,
     "max_steps": 1500,  # 150 s at the default 0.1 s step: a time limit, truncated, not terminal
-    # The gym_torcs variant of the paper's reward (speed along the axis minus lateral speed and
-    # off-centre penalties, same /150 scale). The paper's own reward learned full throttle and
-    # weaving at 35-40 m/s in every run we made (README: "Training"); this one laps in minutes.
-    "reward": "gym_torcs",
+    # Progress up to the limit, costs for speeding, lane offset, weaving and lateral acceleration
+    # above 80 % of the grip (drl_safety.env.rewards). The shipped policy of issue 9 used
+    # gym_torcs; the paper's own reward learned full throttle and weaving (README: "Training").
+    "reward": "lane_limit",
     "stall_timeout_s": 4.0,  # slower than 0.5 m/s for this long ends the episode (terminal)
 }
 # DDPGConfig values for the SUMO env where the paper is silent (its own values, section 4.1,
@@ -123,6 +124,68 @@ DEFAULT_STEPS = 60_000
 MIRROR_ACTION = np.array([-1.0, 1.0], np.float32)  # mirrored steering, same acceleration
 DEFAULT_EVAL_EVERY = 5_000  # SUMO env: fixed-start evaluations, the best policy is kept
 DEFAULT_EVAL_EPISODES = 3  # one from each lane of the start edge
+ROAD_EVAL_COLUMNS = (
+    "step",
+    "episode",
+    "road",
+    "lane",
+    "score",
+    "completed",
+    "speed_ratio",
+    "over_105_frac",
+    "mean_offset_m",
+    "peak_lat_share",
+    "distance_m",
+    "wall_s",
+)
+
+
+@dataclass(frozen=True)
+class TrainConfig(Config):
+    """What the learner sees and where it drives (the ``[train]`` table of ``--config``)."""
+
+    obs_preset: str = param(
+        "lane", help="observation preset (drl_safety.env.presets): lane (default) or paper"
+    )
+    roads: Literal["net", "train"] | None = param(
+        None,
+        help="net: train on --net; train: a fresh generated training road every "
+        "episodes_per_road episodes, validation on generated validation roads; None: train "
+        "unless --net is given",
+    )
+    train_roads: str = param(
+        "0-9999", help="the training split's seeds the roads are drawn from, 'A-B'"
+    )
+    episodes_per_road: int = param(3, ge=1, help="training episodes on one road")
+    validation_roads: int = param(
+        4, ge=1, le=1000, help="validation circuits (seeds 10000..), one episode each"
+    )
+    validation_max_steps: int = param(1000, gt=0, help="steps of one validation episode")
+
+    def check(self) -> None:
+        from drl_safety.env.presets import OBS_PRESETS
+        from drl_safety.world.road_generator import parse_seeds
+
+        if self.obs_preset not in OBS_PRESETS:
+            raise self.fail(
+                "obs_preset", f"unknown observation preset; known: {sorted(OBS_PRESETS)}"
+            )
+        try:
+            parse_seeds(self.train_roads, "train")
+        except ValueError as exc:
+            raise self.fail("train_roads", str(exc)) from None
+
+    @property
+    def train_seeds(self) -> range:
+        from drl_safety.world.road_generator import parse_seeds
+
+        return parse_seeds(self.train_roads, "train")
+
+    @property
+    def validation_seeds(self) -> range:
+        from drl_safety.world.road_generator import VALIDATION_SEEDS
+
+        return VALIDATION_SEEDS[: self.validation_roads]
 
 
 # --------------------------------------------------------------------------- env
@@ -140,6 +203,15 @@ class TrainingEnv:
     action_names: tuple[str, ...] | None = None
     # (index permutation, signs) mirroring a flat observation left <-> right, where defined
     mirror: tuple[np.ndarray, np.ndarray] | None = None
+    make: Callable[[str, Mapping[str, Any]], gym.Env[Any, Any]] | None = None  # net -> env
+
+    def switch_net(self, net: str, **overrides: Any) -> None:
+        """Replace the env by one on ``net`` (same keys and options; SUMO restarts at the next
+        reset anyway, and a road already loaded in this process is cached)."""
+        if self.make is None:
+            raise ValueError("this env cannot change its network")
+        self.env.close()
+        self.env = self.make(net, overrides)
 
     def mirror_image(
         self, obs: np.ndarray, action: np.ndarray, next_obs: np.ndarray
@@ -151,11 +223,17 @@ class TrainingEnv:
         return obs[perm] * sign, action * MIRROR_ACTION, next_obs[perm] * sign
 
 
-def make_env(env_id: str, net: str, env_options: Mapping[str, Any]) -> TrainingEnv:
+def make_env(
+    env_id: str,
+    net: str,
+    env_options: Mapping[str, Any],
+    obs_keys: Sequence[str] | None = None,
+) -> TrainingEnv:
     """Build the training env: the one place to adapt when the env's keyword arguments change.
 
     The SUMO env gets ``net_file`` from ``--net`` and its observation dict is flattened with
-    ``drl_safety.env.sensors.flatten(obs, DDPG_KEYS)``. Any other gymnasium id (``--env-id``, for
+    ``drl_safety.env.sensors.flatten(obs, obs_keys)`` (default: the paper's ``DDPG_KEYS``).
+    Any other gymnasium id (``--env-id``, for
     tests and sanity checks) must have a Box observation and a Box action space; actions in
     [-1, 1] are rescaled to its bounds.
     """
@@ -163,8 +241,12 @@ def make_env(env_id: str, net: str, env_options: Mapping[str, Any]) -> TrainingE
         from drl_safety.env import sensors
         from drl_safety.world.road_networks import resolve_net
 
-        env = gym.make(env_id, net_file=str(resolve_net(net)), **env_options)
-        keys = tuple(sensors.DDPG_KEYS)
+        def make(net: str, overrides: Mapping[str, Any]) -> gym.Env[Any, Any]:
+            options = {**env_options, **overrides}
+            return gym.make(env_id, net_file=str(resolve_net(net)), **options)
+
+        env = make(net, {})
+        keys = tuple(sensors.DDPG_KEYS if obs_keys is None else obs_keys)
         layout = getattr(sensors, "OBS_LAYOUT", None)
         normalisation: dict[str, Any] = {"applied_by": "drl_safety.env.sensors.flatten"}
         if layout is not None:
@@ -189,6 +271,7 @@ def make_env(env_id: str, net: str, env_options: Mapping[str, Any]) -> TrainingE
             normalisation,
             ("steering", "acceleration"),
             mirror,
+            make,
         )
 
     env = gym.make(env_id, **env_options)
@@ -224,14 +307,24 @@ def load_run_config(path: Path | None, env_id: str) -> tuple[DDPGConfig, dict[st
     source = str(path)
     data = read_toml(path)
     for key in data:
-        if key not in ("ddpg", "env"):
-            raise ConfigError(source, key, data[key], "unknown table (known: [ddpg], [env])")
-    for table in ("ddpg", "env"):
+        if key not in ("ddpg", "env", "train"):
+            raise ConfigError(
+                source, key, data[key], "unknown table (known: [ddpg], [env], [train])"
+            )
+    for table in ("ddpg", "env", "train"):
         if not isinstance(data.get(table, {}), dict):
             raise ConfigError(source, table, data[table], "expected a table")
     config = DDPGConfig.from_dict({**ddpg_defaults, **data.get("ddpg", {})}, source, "ddpg.")
     env_options.update(data.get("env", {}))
     return config, env_options
+
+
+def load_train_config(path: Path | None, overrides: Mapping[str, Any]) -> TrainConfig:
+    """The ``[train]`` table of the --config file (if any) with the command line's
+    ``overrides`` (flags given) on top, validated: an unknown preset is an error naming it."""
+    table = read_toml(path).get("train", {}) if path is not None else {}
+    data = {**table, **{k: v for k, v in overrides.items() if v is not None}}
+    return TrainConfig.from_dict(data, str(path) if path is not None else "command line", "train.")
 
 
 # --------------------------------------------------------------------------- logs
@@ -312,6 +405,25 @@ class TrainerState:
     save_buffer: bool = False
     between_episodes: bool = True
     command: str = ""
+    # TrainConfig.to_dict() of the run; None (checkpoints of older runs): the paper preset on
+    # --net. In road mode best_eval_distance holds the best mean validation score.
+    train: dict[str, Any] | None = None
+    road_seed: int = -1  # the generated training road in use (road mode)
+    road_episodes: int = 0  # episodes on it so far
+
+    @property
+    def train_config(self) -> TrainConfig:
+        if self.train is None:
+            return TrainConfig(obs_preset="paper", roads="net")
+        return TrainConfig.from_dict(self.train, "checkpoint trainer state")
+
+    @property
+    def road_mode(self) -> bool:
+        return self.train_config.roads == "train"
+
+    def env_net(self) -> str:
+        """The network the env is on: the current training road in road mode, else --net."""
+        return f"generated:{self.road_seed}" if self.road_mode and self.road_seed >= 0 else self.net
 
     def to_dict(self) -> dict[str, Any]:
         return {"version": TRAINER_VERSION, **self.__dict__}
@@ -413,6 +525,17 @@ class RunOptions:
     mirror: bool = False  # a new run's choice; a resumed run keeps the checkpoint's
     progress: bool = True
     argv: tuple[str, ...] = ()
+    obs_preset: str | None = None  # None: the --config [train] table's, else "lane"
+    roads: str | None = None  # None: the [train] table's, else train unless --net is given
+    reward: str | None = None  # None: the [env] table's, else lane_limit
+    seeds: range | None = None  # --seeds: independent runs in out/seed-<s>/ (multiseed)
+    workers: int = 1
+    backend: str = "local"
+    test_laps: int = 1  # multiseed: laps of the goal evaluation on the test roads (0: none)
+
+    @property
+    def train_overrides(self) -> dict[str, Any]:
+        return {"obs_preset": self.obs_preset, "roads": self.roads}
 
     @property
     def command(self) -> str:
@@ -438,21 +561,34 @@ def start_fresh(opts: RunOptions) -> Run:
             "--out", "out", str(opts.out), "already holds a checkpoint; use --resume or a new --out"
         )
     env_id = opts.env_id or ENV_ID
-    net = opts.net or "train_circuit"
     seed = 0 if opts.seed is None else opts.seed
     config, env_options = load_run_config(opts.config, env_id)
-    tenv = make_env(env_id, net, env_options)
+    if opts.reward is not None:
+        env_options["reward"] = opts.reward
+    train_cfg = load_train_config(opts.config, opts.train_overrides)
+    if train_cfg.roads is None:
+        train_cfg = train_cfg.replace(roads="net" if opts.net or env_id != ENV_ID else "train")
+    if train_cfg.roads == "train" and opts.net is not None:
+        raise ConfigError("--net", "net", opts.net, "roads = 'train' draws its own roads")
+    net = opts.net or "train_circuit"
+    episode_rng = np.random.default_rng(np.random.SeedSequence(seed).spawn(3)[2])
+    state = TrainerState(env_id, net, dict(env_options), seed, command=opts.command)
+    state.train = train_cfg.to_dict()
+    if train_cfg.roads == "train":
+        state.net = f"generated training roads {train_cfg.train_roads}"
+        state.road_seed = _draw_road(episode_rng, train_cfg)
+    keys = preset_keys(train_cfg.obs_preset) if env_id == ENV_ID else None
+    tenv = make_env(env_id, state.env_net(), env_options, keys)
     if opts.mirror and tenv.mirror is None:
         tenv.env.close()
         raise ConfigError("--mirror", "mirror", True, "this env has no left-right mirror image")
     agent = DDPGAgent(tenv.obs_dim, tenv.action_dim, config, seed=seed)
-    episode_rng = np.random.default_rng(np.random.SeedSequence(seed).spawn(3)[2])
-    state = TrainerState(env_id, net, dict(env_options), seed, command=opts.command)
     state.mirror = opts.mirror
     run_info = {
         "command": opts.command,
         "env_id": env_id,
-        "net": net,
+        "net": state.net,
+        "train": state.train,
         "seed": seed,
         "env_options": env_options,
         "config": config.to_dict(),
@@ -489,10 +625,37 @@ def resume(opts: RunOptions) -> Run:
                 None,
                 "differs from the checkpoint's config; start a new --out to change it",
             )
-    tenv = make_env(state.env_id, state.net, state.env_options)
+    _check_resumed_train_config(opts, state)
+    keys = preset_keys(state.train_config.obs_preset) if state.env_id == ENV_ID else None
+    tenv = make_env(state.env_id, state.env_net(), state.env_options, keys)
     episode_rng = np.random.default_rng()
     episode_rng.bit_generator.state = json.loads(state.episode_rng)
     return Run(agent, tenv, state, episode_rng, state.save_buffer or opts.save_buffer)
+
+
+def _draw_road(rng: np.random.Generator, cfg: TrainConfig) -> int:
+    """A training road's seed, uniform over the configured training seeds."""
+    seeds = cfg.train_seeds
+    return int(seeds[int(rng.integers(0, len(seeds)))])
+
+
+def _check_resumed_train_config(opts: RunOptions, state: TrainerState) -> None:
+    """A [train] table or a flag given on resume must agree with the checkpoint's."""
+    given = {k: v for k, v in opts.train_overrides.items() if v is not None}
+    table = read_toml(opts.config).get("train", {}) if opts.config is not None else {}
+    stored = state.train_config.to_dict()
+    for key, value in {**table, **given}.items():
+        if stored.get(key, value) != value:
+            raise ConfigError(
+                "--resume", f"train.{key}", value, f"differs from the checkpoint's {stored[key]!r}"
+            )
+    if opts.reward is not None and opts.reward != state.env_options.get("reward"):
+        raise ConfigError(
+            "--resume",
+            "--reward",
+            opts.reward,
+            f"differs from the checkpoint's {state.env_options.get('reward')!r}",
+        )
 
 
 def check_dims(run: Run, source: Path) -> None:
@@ -558,8 +721,10 @@ class Trainer:
         keep = self.agent.env_steps if opts.resume else None
         self.episodes = open_log(opts.out / EPISODES_FILE, CSV_COLUMNS, keep)
         self.evals: AppendCsv | None = None
+        self.road_mode = self.state.road_mode
+        columns = ROAD_EVAL_COLUMNS if self.road_mode else EVAL_COLUMNS
         if opts.eval_every or (opts.resume and (opts.out / EVAL_FILE).is_file()):
-            self.evals = open_log(opts.out / EVAL_FILE, EVAL_COLUMNS, keep)
+            self.evals = open_log(opts.out / EVAL_FILE, columns, keep)
         if not opts.eval_every and self.evals is not None:
             self.evals.close()  # only truncated to the checkpoint
             self.evals = None
@@ -597,6 +762,7 @@ class Trainer:
         tally = EpisodeTally()
         while agent.env_steps < opts.steps:
             if need_reset:
+                self._next_road()
                 obs, _ = tenv.env.reset(seed=_episode_seed(self.episode_rng))
                 x, tally, need_reset = tenv.flatten(obs), EpisodeTally(), False
                 agent.reset_noise()
@@ -624,9 +790,21 @@ class Trainer:
         self.checkpoint(between_episodes=need_reset)
         return True
 
+    def _next_road(self) -> None:
+        """In road mode, a fresh training road once the current one had its episodes."""
+        state = self.state
+        if not self.road_mode:
+            return
+        cfg = state.train_config
+        if state.road_episodes >= cfg.episodes_per_road:
+            state.road_seed = _draw_road(self.episode_rng, cfg)
+            state.road_episodes = 0
+            self.tenv.switch_net(state.env_net())
+
     def _end_episode(self, tally: EpisodeTally, info: Mapping[str, Any]) -> None:
         """Log the episode; evaluate when one is due."""
         self.state.episode += 1
+        self.state.road_episodes += 1
         row = tally.row(
             self.agent.env_steps,
             self.state.episode,
@@ -636,7 +814,10 @@ class Trainer:
         self.episodes.append(row)
         self.bar.set_postfix(ret=f"{tally.ret:.1f}", avg_q=f"{row['avg_q']:.2f}", refresh=False)
         if self.evals is not None and self.agent.env_steps >= self.state.next_eval_step:
-            self._evaluate(self.evals)
+            if self.road_mode:
+                self._validate(self.evals)
+            else:
+                self._evaluate(self.evals)
 
     # ------------------------------------------------------------------ evaluation
     def _evaluate(self, log: AppendCsv) -> None:
@@ -667,6 +848,52 @@ class Trainer:
                 self.opts.out / BEST_POLICY_DIR,
                 selected="best fixed-start evaluation",
                 eval_distance_m=mean_distance,
+            )
+
+    def _validate(self, log: AppendCsv) -> None:
+        """Road mode: one noise-free episode on each validation road (lane: road index modulo
+        its lanes), scored by :func:`drl_safety.experiments.goal.episode_score`; the best mean
+        score's policy is kept. The training env is rebuilt on its road afterwards."""
+        from drl_safety.experiments.goal import drive, episode_score
+
+        agent, state, tenv = self.agent, self.state, self.tenv
+        cfg = state.train_config
+
+        def act(obs: Any) -> np.ndarray:
+            return tenv.to_env_action(agent.act(tenv.flatten(obs), explore=False))
+
+        scores = []
+        for i, road_seed in enumerate(cfg.validation_seeds):
+            road = f"generated:{road_seed}"
+            tenv.switch_net(road, random_start=False, max_steps=cfg.validation_max_steps)
+            route = tenv.env.unwrapped.route  # type: ignore[attr-defined]
+            lanes = len(tenv.env.unwrapped.road.edge_lanes[route.edges[0]])  # type: ignore[attr-defined]
+            rec = drive(tenv.env, act, i % lanes, seed=_episode_seed(self.episode_rng))
+            score = episode_score(rec)
+            scores.append(score)
+            log.append(
+                {
+                    "step": agent.env_steps,
+                    "episode": state.episode,
+                    "road": road,
+                    "lane": i % lanes,
+                    "score": score,
+                    **{k: rec[k] for k in ROAD_EVAL_COLUMNS[5:-1]},
+                    "wall_s": round(self.wall_s(), 3),
+                }
+            )
+        tenv.switch_net(state.env_net())
+        while state.next_eval_step <= agent.env_steps:
+            state.next_eval_step += self.opts.eval_every
+        mean_score = float(np.mean(scores))
+        if mean_score > state.best_eval_distance:
+            state.best_eval_distance = mean_score
+            state.best_eval_step = agent.env_steps
+            self._export(
+                self.opts.out / BEST_POLICY_DIR,
+                selected="best mean validation score",
+                validation_score=mean_score,
+                validation_roads=list(cfg.validation_seeds),
             )
 
     # ------------------------------------------------------------------ outputs
@@ -705,6 +932,7 @@ class Trainer:
             "env_id": state.env_id,
             "net": state.net,
             "env_options": state.env_options,
+            "train": state.train_config.to_dict(),
             "exported": datetime.now().isoformat(timespec="seconds"),
             **selection,
         }
@@ -725,9 +953,13 @@ class Trainer:
         chosen = out / BEST_POLICY_DIR if state.best_eval_step >= 0 else out / "policy"
         if self.opts.export:
             shutil.copytree(chosen, self.opts.export, dirs_exist_ok=True)
+        what = (
+            f"validation score {state.best_eval_distance:.2f}"
+            if self.road_mode
+            else f"{state.best_eval_distance:.0f} m"
+        )
         best = (
-            f"; best evaluation ({state.best_eval_distance:.0f} m at step "
-            f"{state.best_eval_step}) in {out / BEST_POLICY_DIR}"
+            f"; best evaluation ({what} at step {state.best_eval_step}) in {out / BEST_POLICY_DIR}"
             if state.best_eval_step >= 0
             else ""
         )
@@ -839,6 +1071,49 @@ def _add_export_eval_and_env_arguments(parser: argparse.ArgumentParser) -> None:
         default=True,
         help="show a tqdm progress bar",
     )
+    _add_learner_and_seed_arguments(parser)
+
+
+def _add_learner_and_seed_arguments(parser: argparse.ArgumentParser) -> None:
+    from drl_safety.env.config import REWARDS
+    from drl_safety.env.presets import OBS_PRESETS
+
+    parser.add_argument(
+        "--obs-preset",
+        choices=sorted(OBS_PRESETS),
+        default=None,
+        help="the learner's inputs: lane (default: the paper's plus lane offset, heading "
+        "error, width, limit, curvature ahead) or paper (the paper's 33)",
+    )
+    parser.add_argument(
+        "--roads",
+        choices=("net", "train"),
+        default=None,
+        help="train: a fresh generated training road every few episodes, validation on the "
+        "generated validation roads (default unless --net is given); net: --net only",
+    )
+    parser.add_argument(
+        "--reward", choices=REWARDS, default=None, help="the env's reward (default lane_limit)"
+    )
+    parser.add_argument(
+        "--seeds",
+        default=None,
+        help="independent seeds 'A-B' or 'A', each in --out/seed-<s>/ (resumable), with a "
+        "summary table and the spread of Figure 5 in --out",
+    )
+    parser.add_argument("--workers", type=int, default=1, help="with --seeds: runs at a time")
+    parser.add_argument(
+        "--backend",
+        choices=("local", "ray"),
+        default="local",
+        help="with --seeds: processes or Ray",
+    )
+    parser.add_argument(
+        "--test-laps",
+        type=int,
+        default=1,
+        help="with --seeds: laps of each seed's goal evaluation on the test roads (0: none)",
+    )
 
 
 def parse_options(argv: Sequence[str] | None = None) -> RunOptions:
@@ -862,10 +1137,22 @@ def parse_options(argv: Sequence[str] | None = None) -> RunOptions:
     ):
         if value < least:
             parser.error(f"{flag} must be positive")
+    seeds = None
+    if args.seeds is not None:
+        from drl_safety.world.road_generator import parse_seeds
+
+        try:
+            seeds = parse_seeds(args.seeds)
+        except ValueError as exc:
+            parser.error(f"--seeds: {exc}")
+        if args.seed is not None:
+            parser.error("--seeds and --seed exclude each other")
+    if args.workers < 1 or args.test_laps < 0:
+        parser.error("--workers must be >= 1 and --test-laps >= 0")
     out = args.out
     if out is None:
-        if args.resume:
-            parser.error("--resume needs --out")
+        if args.resume or seeds is not None:
+            parser.error("--resume and --seeds need --out")
         stamp = datetime.now().strftime("%Y%m%d-%H%M%S")
         out = f"runs/ddpg-{stamp}-s{0 if args.seed is None else args.seed}"
     return RunOptions(
@@ -884,9 +1171,21 @@ def parse_options(argv: Sequence[str] | None = None) -> RunOptions:
         mirror=bool(args.mirror),
         progress=args.progress,
         argv=argv,
+        obs_preset=args.obs_preset,
+        roads=args.roads,
+        reward=args.reward,
+        seeds=seeds,
+        workers=args.workers,
+        backend=args.backend,
+        test_laps=args.test_laps,
     )
 
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Parse arguments and train; returns the exit status (0 done, 1 diverged, 130 Ctrl-C)."""
-    return train(parse_options(argv))
+    opts = parse_options(argv)
+    if opts.seeds is not None:
+        from drl_safety.experiments.multiseed import train_seeds
+
+        return train_seeds(opts)
+    return train(opts)

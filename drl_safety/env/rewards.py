@@ -1,0 +1,58 @@
+"""The ``lane_limit`` reward (beyond the paper): drive in the lane at the speed limit.
+
+Its terms, in the paper's scale (speed in km/h / 150, :data:`REWARD_SCALE` per m/s), each a
+named entry of ``info["reward_terms"]``; ``v`` is the speed along the lane axis, ``v_lim`` the
+lane's limit:
+
+- ``progress``       ``min(v, v_lim)``: pays for speed up to the limit, nothing beyond;
+- ``speeding``       ``-SPEEDING_WEIGHT * max(v - v_lim, 0)``: so every m/s above the limit
+  loses more than the m/s below it earned;
+- ``lane_offset``    ``-LANE_OFFSET_WEIGHT * |offset| * v_lim``: the offset [m] from the lane
+  centreline, relative to the pay at the limit (0.5 per m: at 0.3 m it costs 15 % of the pay);
+- ``heading``        ``-|v_x sin(lane heading error)|``: speed across the lane (weaving), as
+  the gym_torcs reward's lateral term;
+- ``lateral_accel``  ``-LATERAL_WEIGHT * max(|a_y| / grip - LATERAL_FREE, 0) * v_lim``: lateral
+  acceleration above 80 % of the car's steady cornering grip (the goal's ceiling is 90 %).
+
+The weights scale with the limit so that the same offset or grip use costs the same share of the
+pay on a 50 km/h and a 130 km/h road.
+"""
+
+from __future__ import annotations
+
+import math
+
+REWARD_SCALE = 3.6 / 150.0  # the paper: speed [km/h] / 150 -> one-step reward in about [0, 2]
+SPEEDING_WEIGHT = 3.0  # per m/s above the limit, against 1 per m/s of progress below it
+LANE_OFFSET_WEIGHT = 0.5  # [1/m], times the pay at the limit
+LATERAL_FREE = 0.8  # share of the grip used without cost
+LATERAL_WEIGHT = 5.0  # per unit of grip share above LATERAL_FREE, times the pay at the limit
+
+
+def lane_limit_terms(
+    v_axis: float,
+    v_limit: float,
+    lane_offset_m: float,
+    vx: float,
+    heading_error: float,
+    lat_accel: float,
+    grip: float,
+) -> dict[str, float]:
+    """The ``lane_limit`` reward's named terms (their sum is the step's reward).
+
+    ``v_axis`` speed along the lane [m/s], ``v_limit`` its limit [m/s], ``lane_offset_m`` from
+    the lane centreline [m], ``vx`` speed along the car [m/s], ``heading_error`` lane heading
+    minus car heading [rad], ``lat_accel`` [m/s^2], ``grip`` the car's lateral limit [m/s^2].
+    """
+    pay = v_limit * REWARD_SCALE
+    grip_share = abs(lat_accel) / grip if grip > 0.0 else 0.0
+    return {
+        "progress": min(v_axis, v_limit) * REWARD_SCALE,
+        "speeding": -SPEEDING_WEIGHT * max(v_axis - v_limit, 0.0) * REWARD_SCALE,
+        "lane_offset": -LANE_OFFSET_WEIGHT * abs(lane_offset_m) * pay,
+        "heading": -abs(vx * math.sin(heading_error)) * REWARD_SCALE,
+        "lateral_accel": -LATERAL_WEIGHT * max(grip_share - LATERAL_FREE, 0.0) * pay,
+    }
+
+
+__all__ = ["REWARD_SCALE", "lane_limit_terms"]
