@@ -35,9 +35,9 @@ def curvature_profile(
     """Route coordinates [m] and the signed curvature [1/m] of lane ``lane_index`` there."""
     half = max(1, round(0.5 * CURVATURE_WINDOW_M / step_m))
     n = max(math.ceil(route.length / step_m), 2)
-    coords = np.arange(-half, n + half + 1) * (route.length / n)
+    coords = (np.arange(-half, n + half + 1) * (route.length / n)).astype(np.float64)
     if not route.closed:
-        coords = np.clip(coords, 0.0, route.length)
+        coords = np.clip(coords, 0.0, route.length).astype(np.float64)
     xy = _route_points(road, route, lane_index, coords)
     back = xy[half:-half] - xy[: -2 * half]  # chord from half a window behind to the point
     front = xy[2 * half :] - xy[half:-half]  # and from the point to half a window ahead

@@ -33,7 +33,14 @@ from drl_safety.errors import ConfigError
 from drl_safety.io import atomic_path, atomic_write_text, write_frame_atomic
 
 #: Flags of the multi-seed command that a single seed's recorded command does not have.
-_MULTI_FLAGS = {"--seeds": 1, "--workers": 1, "--backend": 1, "--test-laps": 1, "--export": 1}
+_MULTI_FLAGS = {
+    "--seeds": 1,
+    "--workers": 1,
+    "--backend": 1,
+    "--test-laps": 1,
+    "--test-seeds": 1,
+    "--export": 1,
+}
 _PER_SEED_FLAGS = {"--out": 1, "--resume": 0, "--progress": 0, "--no-progress": 0}
 
 
@@ -114,11 +121,14 @@ def run_seed(opts: Any) -> dict[str, Any]:
             row["validation_completed"] = f"{int(at['completed'].astype(float).sum())}/{len(at)}"
     if opts.test_laps > 0 and best_dir.is_dir():
         t0 = time.perf_counter()
-        frame = goal.evaluate_policies([best_dir], goal.goal_roads(), laps=opts.test_laps)
+        frame = goal.evaluate_policies(
+            [best_dir], goal.goal_roads(opts.test_seeds), laps=opts.test_laps
+        )
         write_frame_atomic(frame, opts.out / "test_goal.csv")
         s = goal.summarise(frame)
         row.update(
             test_laps=opts.test_laps,
+            test_roads=len(frame["road"].unique()),
             test_completed=f"{int(frame['completed'].sum())}/{len(frame)}",
             test_speed_ratio=round(s["speed_ratio_mean"], 3),
             test_worst_offset_m=round(s["mean_offset_m"], 3),

@@ -532,6 +532,7 @@ class RunOptions:
     workers: int = 1
     backend: str = "local"
     test_laps: int = 1  # multiseed: laps of the goal evaluation on the test roads (0: none)
+    test_seeds: range = range(20_000, 20_020)  # multiseed: the generated test circuits
 
     @property
     def train_overrides(self) -> dict[str, Any]:
@@ -1109,6 +1110,11 @@ def _add_learner_and_seed_arguments(parser: argparse.ArgumentParser) -> None:
         help="with --seeds: processes or Ray",
     )
     parser.add_argument(
+        "--test-seeds",
+        default="20000-20019",
+        help="with --seeds: the generated test circuits of each seed's goal evaluation",
+    )
+    parser.add_argument(
         "--test-laps",
         type=int,
         default=1,
@@ -1147,6 +1153,7 @@ def parse_options(argv: Sequence[str] | None = None) -> RunOptions:
             parser.error(f"--seeds: {exc}")
         if args.seed is not None:
             parser.error("--seeds and --seed exclude each other")
+    test_seeds = _test_seeds(parser, args.test_seeds)
     if args.workers < 1 or args.test_laps < 0:
         parser.error("--workers must be >= 1 and --test-laps >= 0")
     out = args.out
@@ -1178,7 +1185,21 @@ def parse_options(argv: Sequence[str] | None = None) -> RunOptions:
         workers=args.workers,
         backend=args.backend,
         test_laps=args.test_laps,
+        test_seeds=test_seeds,
     )
+
+
+def _test_seeds(parser: argparse.ArgumentParser, text: str) -> range:
+    """--test-seeds: a range inside the test split (exits 2 naming it otherwise)."""
+    from drl_safety.world.road_generator import parse_seeds, split_of
+
+    try:
+        seeds = parse_seeds(text)
+    except ValueError as exc:
+        parser.error(f"--test-seeds: {exc}")
+    if split_of(seeds[0]) != "test" or split_of(seeds[-1]) != "test":
+        parser.error(f"--test-seeds {text!r}: not inside the test split (20000-20999)")
+    return seeds
 
 
 def main(argv: Sequence[str] | None = None) -> int:

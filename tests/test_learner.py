@@ -1,0 +1,254 @@
+"""Issue 10's learner: observation presets, curvature ahead, the lane_limit reward, the goal's
+measures, training on generated roads, multi-seed runs and old checkpoints."""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from drl_safety.controllers import make_controller
+from drl_safety.controllers.ddpg_policy import DDPGPolicy
+from drl_safety.env import rewards
+from drl_safety.env.lookahead import CURVATURE_AHEAD_M, curvature_profile
+from drl_safety.env.presets import preset_keys
+from drl_safety.env.sensors import DDPG_KEYS, flat_size
+from drl_safety.errors import ConfigError
+from drl_safety.experiments import goal
+from drl_safety.experiments.multiseed import seed_options
+from drl_safety.experiments.training import (
+    ROAD_EVAL_COLUMNS,
+    TrainConfig,
+    TrainerState,
+    main,
+    parse_options,
+)
+from drl_safety.world.road import Road
+
+S = 3.6 / 150.0  # the paper's reward scale per m/s
+LANE_KEYS = (*DDPG_KEYS, "laneOffset", "laneHeadingError", "laneWidth", "speedLimit")
+SMALL = """
+[ddpg]
+actor_hidden = [16]
+critic_hidden = [16, 16]
+learning_starts = 40
+batch_size = 8
+buffer_size = 1000
+[env]
+max_steps = 60
+[train]
+episodes_per_road = 2
+train_roads = "0-2"
+validation_roads = 2
+validation_max_steps = 60
+"""
+
+
+# ------------------------------------------------------------------ presets
+def test_presets_paper_is_the_papers_33_and_lane_adds_lane_inputs() -> None:
+    assert preset_keys("paper") == DDPG_KEYS
+    assert flat_size(preset_keys("paper")) == 33
+    assert preset_keys("lane") == (*LANE_KEYS, "curvatureAhead")
+    assert flat_size(preset_keys("lane")) == 33 + 4 + len(CURVATURE_AHEAD_M)
+    with pytest.raises(ConfigError, match="nope") as err:
+        preset_keys("nope")
+    assert err.value.key_path == "obs_preset"
+
+
+def test_train_config_names_a_bad_preset_and_road_range() -> None:
+    with pytest.raises(ConfigError, match="unknown observation preset") as err:
+        TrainConfig(obs_preset="paperr")
+    assert err.value.value == "paperr"
+    with pytest.raises(ConfigError, match="4-0") as err:
+        TrainConfig(train_roads="4-0")
+    assert err.value.key_path == "train_roads"
+    assert TrainConfig(train_roads="5-7").train_seeds == range(5, 8)
+    assert TrainConfig(validation_roads=3).validation_seeds == range(10_000, 10_003)
+
+
+# ------------------------------------------------------------------ reward
+def test_lane_limit_terms_by_hand() -> None:
+    grip = 7.848
+    # 2 m/s over a 20 m/s limit, 0.4 m off centre, 0.1 rad off the lane heading, 90 % of the grip
+    t = rewards.lane_limit_terms(22.0, 20.0, -0.4, 22.0, 0.1, 0.9 * grip, grip)
+    assert t["progress"] == pytest.approx(20.0 * S)
+    assert t["speeding"] == pytest.approx(-3.0 * 2.0 * S)
+    assert t["lane_offset"] == pytest.approx(-0.5 * 0.4 * 20.0 * S)
+    assert t["heading"] == pytest.approx(-22.0 * math.sin(0.1) * S)
+    assert t["lateral_accel"] == pytest.approx(-5.0 * 0.1 * 20.0 * S)
+    # below the limit, centred, straight, within 80 % of the grip: only progress
+    t = rewards.lane_limit_terms(15.0, 20.0, 0.0, 15.0, 0.0, -0.8 * grip, grip)
+    assert t == pytest.approx(
+        {"progress": 15.0 * S, "speeding": 0, "lane_offset": 0, "heading": 0, "lateral_accel": 0}
+    )
+
+
+# ------------------------------------------------------------------ curvature ahead
+def test_curvature_profile_of_the_circle_and_the_straight(
+    circle_road: Road, straight_road: Road
+) -> None:
+    route = circle_road.make_route(None)
+    for lane, radius in ((0, 101.6), (1, 98.4)):  # counter-clockwise: left turn, positive
+        _, kappa = curvature_profile(circle_road, route, lane)
+        assert np.median(kappa) == pytest.approx(1.0 / radius, rel=0.02)
+        assert kappa.min() > 0.9 / radius and kappa.max() < 1.1 / radius
+    coords, kappa = curvature_profile(straight_road, straight_road.make_route(None), 0)
+    assert np.abs(kappa).max() < 1e-9
+    assert coords[0] == 0.0 and coords[-1] == pytest.approx(1000.0)
+
+
+@pytest.mark.sumo
+def test_env_observes_curvature_and_reports_lane_limit_terms(env_factory) -> None:
+    pytest.importorskip("libsumo")
+    env = env_factory("circle", reward="lane_limit", ego_speed=12.0, ego_lane=1)
+    obs, _ = env.reset(seed=0)
+    assert obs["curvatureAhead"].shape == (len(CURVATURE_AHEAD_M),)
+    assert obs["curvatureAhead"] == pytest.approx(np.full(5, 1 / 98.4), rel=0.1)
+    _, reward, *_, info = env.step([0.1, 0.5])
+    terms = info["reward_terms"]
+    assert set(terms) == {"progress", "speeding", "lane_offset", "heading", "lateral_accel"}
+    assert reward == pytest.approx(sum(terms.values()))
+    assert terms["progress"] == pytest.approx(min(info["speed_along_axis_mps"], 13.89) * S)
+
+
+# ------------------------------------------------------------------ goal measures
+def test_goal_tally_score_and_summary_by_hand() -> None:
+    tally = goal.GoalTally(grip=8.0)
+    for v, off, ay in ((19.0, 0.1, 4.0), (20.5, -0.3, -7.6)):
+        tally.add(20.0, {"speed_along_axis_mps": v, "lane_offset_m": off, "lat_accel_mps2": ay})
+    rec = tally.record(completed=True)
+    assert rec == pytest.approx(
+        {
+            "completed": 1,
+            "steps": 2,
+            "speed_ratio": (0.95 + 1.025) / 2,
+            "over_105_frac": 0.0,
+            "mean_offset_m": 0.2,
+            "peak_lat_share": 0.95,
+        }
+    )
+    # completed, in the speed band, never over 105 %, offset within 0.3 m; the grip fails
+    assert goal.episode_score(rec) == pytest.approx(4.0 + 0.9875)
+    assert goal.episode_score({**rec, "completed": 0, "lasted_frac": 0.5}) == pytest.approx(0.49375)
+    frame = pd.DataFrame(
+        [
+            {"road": "a", "lane": 0, **rec, "peak_lat_share": 0.5},
+            {"road": "a", "lane": 1, **rec, "completed": 0},
+        ]
+    )
+    s = goal.summarise(frame)
+    assert s["completed_frac"] == 0.5 and s["failed_roads"] == ["a"]
+    assert not s["meets"] and s["fails"] == "completed_frac"
+
+
+@pytest.mark.sumo
+def test_goal_episode_of_the_lane_tracker_on_the_circle(env_factory) -> None:
+    """SUMO-free path tracking holds the lane and the limit: one lap passes every item."""
+    pytest.importorskip("libsumo")
+    env = env_factory("circle", ego_speed=5.0, max_steps=2000)
+    tracker = make_controller("tracking")
+    rec = goal.drive(env, tracker.act, 1, laps=1)
+    assert rec["termination"] == "laps" and rec["completed"] == 1
+    assert rec["distance_m"] >= env.route.length
+    assert 0.85 <= rec["speed_ratio"] <= 1.0
+    assert rec["mean_offset_m"] < 0.3 and rec["peak_lat_share"] < 0.9
+    assert goal.episode_score(rec) >= 5.0
+
+
+# ------------------------------------------------------------------ command line
+def test_bad_seed_range_preset_and_reward_are_errors_naming_them(
+    capsys: pytest.CaptureFixture[str],
+) -> None:
+    for argv, culprit in (
+        (["--seeds", "4-0"], "4-0"),
+        (["--obs-preset", "nope"], "nope"),
+        (["--reward", "fast"], "fast"),
+        (["--seeds", "0-1", "--test-seeds", "5-9"], "5-9"),
+    ):
+        with pytest.raises(SystemExit):
+            parse_options(["--out", "x", *argv])
+        assert culprit in capsys.readouterr().err
+    opts = parse_options(["--out", "x", "--seeds", "0-4", "--workers", "2"])
+    assert opts.seeds == range(0, 5) and opts.workers == 2
+
+
+def test_bad_train_table_names_the_key(tmp_path: Path) -> None:
+    cfg = tmp_path / "c.toml"
+    cfg.write_text('[train]\nobs_preset = "lanes"\n')
+    with pytest.raises(ConfigError, match="lanes") as err:
+        main(["--out", str(tmp_path / "r"), "--config", str(cfg), "--no-progress"])
+    assert err.value.key_path == "train.obs_preset"
+
+
+def test_seed_options_record_a_single_seed_command(tmp_path: Path) -> None:
+    opts = parse_options(
+        ["--seeds", "0-4", "--workers", "2", "--out", str(tmp_path), "--steps", "9", "--export", "e"]
+    )
+    one = seed_options(opts, 3)
+    assert (one.seed, one.out, one.seeds, one.export, one.resume) == (
+        3,
+        tmp_path / "seed-3",
+        None,
+        None,
+        False,
+    )
+    assert one.command == (
+        f"python -m drl_safety.train --steps 9 --seed 3 --out {tmp_path / 'seed-3'} --no-progress"
+    )
+
+
+def test_old_checkpoints_are_the_paper_preset_on_their_net() -> None:
+    """A trainer state written before issue 10 (no train fields) resumes as it was made."""
+    old = {
+        "version": 1,
+        "env_id": "drl_safety/SumoDriving-v0",
+        "net": "train_circuit",
+        "env_options": {"reward": "paper"},
+        "seed": 0,
+    }
+    state = TrainerState.from_dict(old, "old")
+    assert state.train_config.obs_preset == "paper" and not state.road_mode
+    assert state.env_net() == "train_circuit"
+
+
+# ------------------------------------------------------------------ training on generated roads
+@pytest.mark.sumo
+def test_multi_seed_training_on_generated_roads(tmp_path: Path) -> None:
+    """Two seeds on generated training roads, validated on validation roads: per-seed runs with
+    the lane preset, a summary, the spread plots, the export of the best validation policy; the
+    same command again resumes (nothing left to train) and gives the same summary."""
+    pytest.importorskip("libsumo")
+    cfg = tmp_path / "c.toml"
+    cfg.write_text(SMALL)
+    out, export = tmp_path / "multi", tmp_path / "exported"
+    argv = ["--seeds", "0-1", "--workers", "2", "--steps", "200", "--eval-every", "100"]
+    argv += ["--config", str(cfg), "--out", str(out), "--test-laps", "0", "--export", str(export)]
+    assert main(argv) == 0
+    summary = pd.read_csv(out / "summary.csv")
+    assert list(summary["seed"]) == [0, 1] and (summary["env_steps"] == 200).all()
+    for name in ("return_spread.png", "avg_q_spread.png", "validation_spread.png", "summary.md"):
+        assert (out / name).stat().st_size > 0
+    for seed in (0, 1):
+        run = out / f"seed-{seed}"
+        evals = pd.read_csv(run / "eval.csv")
+        assert tuple(evals.columns) == ROAD_EVAL_COLUMNS
+        assert set(evals["road"]) == {"generated:10000", "generated:10001"}
+        policy = DDPGPolicy.load(run / "best_policy")
+        assert policy.obs_keys == preset_keys("lane")
+        meta = policy.spec["training"]
+        assert meta["train"]["roads"] == "train" and meta["env_options"]["reward"] == "lane_limit"
+        best = evals.groupby("step")["score"].mean().max()
+        assert meta["validation_score"] == pytest.approx(best)
+        assert json.loads((run / "run.json").read_text())["train"]["obs_preset"] == "lane"
+    chosen = int(summary["seed"][summary["validation_score"].idxmax()])
+    assert (export / "actor.safetensors").read_bytes() == (
+        out / f"seed-{chosen}" / "best_policy" / "actor.safetensors"
+    ).read_bytes()
+    assert main(argv) == 0
+    again = pd.read_csv(out / "summary.csv")
+    assert list(again["validation_score"]) == list(summary["validation_score"])
+
