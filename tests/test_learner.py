@@ -185,9 +185,8 @@ def test_bad_train_table_names_the_key(tmp_path: Path) -> None:
 
 
 def test_seed_options_record_a_single_seed_command(tmp_path: Path) -> None:
-    opts = parse_options(
-        ["--seeds", "0-4", "--workers", "2", "--out", str(tmp_path), "--steps", "9", "--export", "e"]
-    )
+    argv = ["--seeds", "0-4", "--workers", "2", "--out", str(tmp_path), "--steps", "9"]
+    opts = parse_options([*argv, "--export", "e"])
     one = seed_options(opts, 3)
     assert (one.seed, one.out, one.seeds, one.export, one.resume) == (
         3,
@@ -251,4 +250,3 @@ def test_multi_seed_training_on_generated_roads(tmp_path: Path) -> None:
     assert main(argv) == 0
     again = pd.read_csv(out / "summary.csv")
     assert list(again["validation_score"]) == list(summary["validation_score"])
-

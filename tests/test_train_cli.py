@@ -242,6 +242,8 @@ def test_sumo_env_smoke(tmp_path: Path) -> None:
                 "100",
                 "--export",
                 str(tmp_path / "exported"),
+                "--obs-preset",
+                "paper",
                 "--no-progress",
             ]
         )

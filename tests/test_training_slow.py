@@ -1,4 +1,4 @@
-"""Slow: the default training command is deterministic given its seed, and learns to drive.
+"""Slow: issue 9's default training command is deterministic given its seed, and learns to drive.
 
 The shipped policy (drl_safety/policies/default) was trained by the hand-written update of
 commit c80f80b; the autograd update that replaced it computes the same mathematics with other
@@ -21,6 +21,9 @@ from drl_safety.controllers.ddpg_policy import DDPGPolicy
 from drl_safety.experiments.training import main
 
 STEPS = 21_000  # four fixed-start evaluations (every 5 000 steps), 16 000 updates
+# The default command of issue 9 (the shipped policy's): since issue 10 the default trains on
+# generated roads with the lane preset and the lane_limit reward (tests/test_learner.py).
+ISSUE9 = ("--net", "train_circuit", "--obs-preset", "paper", "--reward", "gym_torcs")
 UNTRAINED_M = 100.0  # the first evaluation (step ~5 000, after the random warm-up) drives ~35 m
 
 
@@ -33,7 +36,7 @@ def _evaluations(out: Path) -> list[tuple[str, str, str]]:
 def test_default_training_is_deterministic_and_learns_to_drive(tmp_path: Path) -> None:
     runs = [tmp_path / "a", tmp_path / "b"]
     for out in runs:
-        assert main(["--out", str(out), "--steps", str(STEPS), "--no-progress"]) == 0
+        assert main(["--out", str(out), "--steps", str(STEPS), *ISSUE9, "--no-progress"]) == 0
     first, second = (_evaluations(out) for out in runs)
     assert first == second  # same seed, same numbers (wall time aside)
     a, b = (DDPGPolicy.load(out / "best_policy") for out in runs)

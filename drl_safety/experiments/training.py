@@ -839,17 +839,20 @@ class Trainer:
                     "wall_s": round(self.wall_s(), 3),
                 }
             )
+        mean_distance = float(np.mean(distances))
+        self._keep_best(
+            mean_distance, selected="best fixed-start evaluation", eval_distance_m=mean_distance
+        )
+
+    def _keep_best(self, value: float, **selection: Any) -> None:
+        """Schedule the next evaluation; export the policy if ``value`` is the best so far."""
+        agent, state = self.agent, self.state
         while state.next_eval_step <= agent.env_steps:
             state.next_eval_step += self.opts.eval_every
-        mean_distance = float(np.mean(distances))
-        if mean_distance > state.best_eval_distance:
-            state.best_eval_distance = mean_distance
+        if value > state.best_eval_distance:
+            state.best_eval_distance = value
             state.best_eval_step = agent.env_steps
-            self._export(
-                self.opts.out / BEST_POLICY_DIR,
-                selected="best fixed-start evaluation",
-                eval_distance_m=mean_distance,
-            )
+            self._export(self.opts.out / BEST_POLICY_DIR, **selection)
 
     def _validate(self, log: AppendCsv) -> None:
         """Road mode: one noise-free episode on each validation road (lane: road index modulo
@@ -867,8 +870,8 @@ class Trainer:
         for i, road_seed in enumerate(cfg.validation_seeds):
             road = f"generated:{road_seed}"
             tenv.switch_net(road, random_start=False, max_steps=cfg.validation_max_steps)
-            route = tenv.env.unwrapped.route  # type: ignore[attr-defined]
-            lanes = len(tenv.env.unwrapped.road.edge_lanes[route.edges[0]])  # type: ignore[attr-defined]
+            base: Any = tenv.env.unwrapped
+            lanes = len(base.road.edge_lanes[base.route.edges[0]])
             rec = drive(tenv.env, act, i % lanes, seed=_episode_seed(self.episode_rng))
             score = episode_score(rec)
             scores.append(score)
@@ -884,18 +887,13 @@ class Trainer:
                 }
             )
         tenv.switch_net(state.env_net())
-        while state.next_eval_step <= agent.env_steps:
-            state.next_eval_step += self.opts.eval_every
         mean_score = float(np.mean(scores))
-        if mean_score > state.best_eval_distance:
-            state.best_eval_distance = mean_score
-            state.best_eval_step = agent.env_steps
-            self._export(
-                self.opts.out / BEST_POLICY_DIR,
-                selected="best mean validation score",
-                validation_score=mean_score,
-                validation_roads=list(cfg.validation_seeds),
-            )
+        self._keep_best(
+            mean_score,
+            selected="best mean validation score",
+            validation_score=mean_score,
+            validation_roads=list(cfg.validation_seeds),
+        )
 
     # ------------------------------------------------------------------ outputs
     def wall_s(self) -> float:
