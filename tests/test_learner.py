@@ -157,6 +157,11 @@ def test_goal_episode_of_the_lane_tracker_on_the_circle(env_factory) -> None:
     assert 0.85 <= rec["speed_ratio"] <= 1.0
     assert rec["mean_offset_m"] < 0.3 and rec["peak_lat_share"] < 0.9
     assert goal.episode_score(rec) >= 5.0
+    # a short episode on the road: a failure to lap, but a completed validation episode
+    short = goal.drive(env, tracker.act, 0, max_steps=50)
+    assert (short["termination"], short["completed"]) == ("time_limit", 0)
+    short = goal.drive(env, tracker.act, 0, max_steps=50, time_limit_completes=True)
+    assert short["completed"] == 1 and short["lasted_frac"] == 1.0
 
 
 # ------------------------------------------------------------------ command line

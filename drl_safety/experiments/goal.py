@@ -131,11 +131,14 @@ def drive(
     seed: int = 0,
     laps: int = DEFAULT_LAPS,
     max_steps: int | None = None,
+    time_limit_completes: bool = False,
 ) -> dict[str, Any]:
     """One goal episode of ``act(obs) -> action`` in the SUMO env ``env`` from lane ``lane``.
 
     Ends after ``laps`` laps (circuits) or at the road's end, when the env ends it, or after
-    ``max_steps``; returns the :class:`GoalTally` record plus termination and distance.
+    ``max_steps``; returns the :class:`GoalTally` record plus termination and distance. With
+    ``time_limit_completes`` (the trainer's short validation episodes) reaching the time limit
+    on the road counts as completed; otherwise it is a failure (too slow for the laps).
     """
     from drl_safety.world.vehicle import lateral_accel_limit
 
@@ -158,7 +161,9 @@ def drive(
         if route.closed and info["distance_m"] >= laps * route.length:
             termination = "laps"
             break
-    completed = termination in ("laps", "end_of_road")
+    completed = termination in ("laps", "end_of_road") or (
+        time_limit_completes and termination == "time_limit"
+    )
     rec: dict[str, Any] = tally.record(completed)
     rec["lasted_frac"] = tally.steps / max(limit, 1)
     rec.update(termination=termination, distance_m=float(info["distance_m"]))

@@ -121,10 +121,7 @@ def run_seed(opts: Any) -> dict[str, Any]:
             row["validation_completed"] = f"{int(at['completed'].astype(float).sum())}/{len(at)}"
     if opts.test_laps > 0 and best_dir.is_dir():
         t0 = time.perf_counter()
-        frame = goal.evaluate_policies(
-            [best_dir], goal.goal_roads(opts.test_seeds), laps=opts.test_laps
-        )
-        write_frame_atomic(frame, opts.out / "test_goal.csv")
+        frame = _test_goal(opts, best_dir)
         s = goal.summarise(frame)
         row.update(
             test_laps=opts.test_laps,
@@ -141,6 +138,23 @@ def run_seed(opts: Any) -> dict[str, Any]:
     return row
 
 
+def _test_goal(opts: Any, best_dir: Path) -> pd.DataFrame:
+    """The seed's goal evaluation on the test roads: ``test_goal.csv`` when it is newer than
+    the best policy and of the same roads and laps, else measured (and written)."""
+    from drl_safety.experiments import goal
+
+    path = opts.out / "test_goal.csv"
+    roads = goal.goal_roads(opts.test_seeds)
+    if path.is_file() and path.stat().st_mtime > (best_dir / "policy.json").stat().st_mtime:
+        frame = pd.read_csv(path)
+        if list(frame["road"].unique()) == list(roads) and (frame["laps"] == opts.test_laps).all():
+            return frame
+    frame = goal.evaluate_policies([best_dir], roads, laps=opts.test_laps)
+    frame["laps"] = opts.test_laps
+    write_frame_atomic(frame, path)
+    return frame
+
+
 def train_seeds(opts: Any) -> int:
     """Run every seed of ``opts.seeds`` on ``opts.workers`` workers; write the summary, the
     spread plots and (``--export``) the best validation policy. Returns 0 if all seeds ran."""
@@ -149,7 +163,8 @@ def train_seeds(opts: Any) -> int:
     if opts.resume:
         raise ConfigError("--seeds", "--resume", True, "each seed resumes by itself; drop --resume")
     opts.out.mkdir(parents=True, exist_ok=True)
-    tasks = [seed_options(opts, s) for s in opts.seeds]
+    # seeds still to train first, so that a rerun does not leave a worker idle behind them
+    tasks = sorted((seed_options(opts, s) for s in opts.seeds), key=lambda t: t.resume)
     rows: list[dict[str, Any]] = []
     failed = 0
     with make_pool(opts.backend, opts.workers, run_seed) as pool:

@@ -872,7 +872,13 @@ class Trainer:
             tenv.switch_net(road, random_start=False, max_steps=cfg.validation_max_steps)
             base: Any = tenv.env.unwrapped
             lanes = len(base.road.edge_lanes[base.route.edges[0]])
-            rec = drive(tenv.env, act, i % lanes, seed=_episode_seed(self.episode_rng))
+            rec = drive(
+                tenv.env,
+                act,
+                i % lanes,
+                seed=_episode_seed(self.episode_rng),
+                time_limit_completes=True,
+            )
             score = episode_score(rec)
             scores.append(score)
             log.append(
