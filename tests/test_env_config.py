@@ -15,7 +15,7 @@ from drl_safety.world.traffic import TrafficSpec
 
 def test_reward_literal_lists_every_reward_once() -> None:
     assert REWARDS == typing.get_args(Reward)
-    assert set(REWARDS) == {"paper", "gym_torcs", "gym_torcs_limit", "progress"}
+    assert set(REWARDS) == {"paper", "gym_torcs", "gym_torcs_limit", "progress", "lane_limit"}
 
 
 @pytest.mark.parametrize(
