@@ -216,7 +216,7 @@ def _binned(steps: np.ndarray, values: np.ndarray, grid: np.ndarray) -> np.ndarr
     return out
 
 
-def plot_spread(runs: Sequence[Path], out: Path, bins: int = 40) -> None:
+def plot_spread(runs: Sequence[Path], out: Path, bins: int = 12) -> None:
     """return_spread.png, avg_q_spread.png, validation_spread.png over the seeds' runs."""
     import matplotlib
 
