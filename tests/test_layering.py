@@ -141,6 +141,7 @@ def test_no_flat_modules_left_behind() -> None:
             "errors.py",
             "evaluate.py",
             "figure6.py",
+            "goal.py",
             "io.py",
             "paths.py",
             "rss.py",
