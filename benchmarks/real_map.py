@@ -2,6 +2,17 @@
 
     python benchmarks/real_map.py NET.net.xml --routes DEMAND.rou.xml [--additional VTYPES.xml]
         [--resets 100] [--episodes 10] [--steps 1000] [--speed-steps 1000] [--repeats 3]
+    python benchmarks/real_map.py NET.net.xml --routes DEMAND.rou.xml [--additional VTYPES.xml]
+        --controllers tracking+shield,blend+shield,tracking,sumo [--episodes 10] [--steps 1000]
+
+With ``--controllers`` only the controllers' table is printed: each controller drives
+``--episodes`` random-start episodes (seeds 0.., the same starts and the same real demand for
+every controller) of at most ``--steps`` steps; per controller: how the episodes end (every
+termination and truncation reason), red-light entries (and in how many episodes),
+collisions with the ego at fault by RSS attribution (``ego_at_fault``) and their kinds,
+episodes that left the route (a step outside a junction with ``|trackPos| > 1``: the ego's
+centre off its route edge's carriageway), and the mean speed [m/s] (mean over episodes of
+each episode's time-averaged speed) with the mean distance driven.
 
 Printed: how many of ``--resets`` resets with ``random_start`` succeed (and on which lanes);
 how ``--episodes`` SUMO-driven (``ego_driver="sumo"``, random starts) episodes of at most
@@ -23,10 +34,14 @@ import collections
 import statistics
 import time
 from collections.abc import Sequence
+from typing import Any
 
 import numpy as np
 
+from drl_safety.controllers import Controller, make_controller
 from drl_safety.env.driving_env import SumoDrivingEnv
+from drl_safety.env.sensors import LANE_CHOICE_KEY  # "laneChoice"
+from drl_safety.experiments.runner import run_episode
 
 
 def make_env(args: argparse.Namespace, **kw: object) -> SumoDrivingEnv:
@@ -94,6 +109,70 @@ def speed(args: argparse.Namespace) -> None:
     )
 
 
+def _left_route(env: SumoDrivingEnv) -> bool:
+    """The ego's centre is off its route edge's carriageway outside a junction."""
+    obs = env.last_obs
+    assert obs is not None
+    lanes = obs.get(LANE_CHOICE_KEY)
+    in_junction = lanes is not None and lanes[5] > 0.5
+    return bool(abs(float(obs["trackPos"][0])) > 1.0 and not in_junction)
+
+
+def _episode(env: SumoDrivingEnv, ctrl: Controller, seed: int) -> dict[str, Any]:
+    """One episode's record plus ``left_route`` (:func:`_left_route` at some step)."""
+    off = [False]
+
+    def watch() -> None:
+        off[0] = off[0] or _left_route(env)
+
+    rec, _ = run_episode(env, ctrl, seed=seed, observer=watch)
+    return {**rec, "left_route": off[0]}
+
+
+def controllers(args: argparse.Namespace) -> None:
+    """Each of ``args.controllers`` on the same random starts (module docstring). An episode
+    that raises (SUMO lost the ego) is counted as ``error`` and the env is rebuilt."""
+    for name in args.controllers.split(","):
+        ctrl = make_controller(name)
+        driver = "sumo" if getattr(ctrl, "requires_sumo_driver", False) else "python"
+        env = make_env(args, random_start=True, ego_driver=driver, max_steps=args.steps)
+        ends: collections.Counter[str] = collections.Counter()
+        kinds: collections.Counter[str] = collections.Counter()
+        recs = []
+        try:
+            for seed in range(args.episodes):
+                try:
+                    rec = _episode(env, ctrl, seed)
+                except Exception as err:  # count and show every failure
+                    print(f"  {name} seed {seed}: error {type(err).__name__}: {err}")
+                    ends["error"] += 1
+                    env.close()
+                    env = make_env(args, random_start=True, ego_driver=driver, max_steps=args.steps)
+                    continue
+                recs.append(rec)
+                ends[rec["termination"] or "?"] += 1
+                if rec["collision"]:
+                    kinds[f"{rec['collision_kind']}{'*' if rec['ego_at_fault'] else ''}"] += 1
+                print(
+                    f"  {name} seed {seed}: {rec['termination']} after {rec['steps']} steps, "
+                    f"{rec['distance_m']:.0f} m, red entries {rec['red_light_entries']}, "
+                    f"left route {rec['left_route']}",
+                    flush=True,
+                )
+        finally:
+            env.close()
+        red = [r["red_light_entries"] for r in recs]
+        print(
+            f"{name}: ends {dict(ends)}; red-light entries {sum(red)} (in "
+            f"{sum(1 for r in red if r)} episodes); left the route "
+            f"{sum(r['left_route'] for r in recs)}; collisions {dict(kinds)} (* ego at fault: "
+            f"{sum(int(r['ego_at_fault'] or 0) for r in recs)}); mean speed "
+            f"{statistics.mean(r['mean_speed_mps'] for r in recs):.2f} m/s; mean distance "
+            f"{statistics.mean(r['distance_m'] for r in recs):.0f} m",
+            flush=True,
+        )
+
+
 def main(argv: Sequence[str] | None = None) -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("net")
@@ -104,7 +183,11 @@ def main(argv: Sequence[str] | None = None) -> None:
     p.add_argument("--steps", type=int, default=1000)
     p.add_argument("--speed-steps", type=int, default=1000)
     p.add_argument("--repeats", type=int, default=3)
+    p.add_argument("--controllers", help="comma-separated names: only the controllers' table")
     args = p.parse_args(argv)
+    if args.controllers:
+        controllers(args)
+        return
     resets(args)
     episodes(args)
     speed(args)

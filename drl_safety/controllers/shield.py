@@ -145,6 +145,7 @@ from drl_safety import rss
 from drl_safety.config import Config, param
 from drl_safety.controllers.base import Controller, clip_unit, make_action, obs_scalar
 from drl_safety.controllers.config import TrackingConfig
+from drl_safety.controllers.lane_choice import LaneChoice, read_lane_choice
 from drl_safety.controllers.mobil import Car, IdmParams, MobilResult, mobil
 from drl_safety.controllers.signals import SignalStop
 from drl_safety.controllers.tracking import tracking_steering
@@ -1039,7 +1040,14 @@ class Shield:
         self._crossed = False
         self._prev_offset: float | None = None
         self._curvatures: list[float] = []  # the last curvature fits (speed rule)
+        self._lanes: LaneChoice | None = None  # this step's laneChoice key (None: no key)
         self.signals.reset()
+
+    def _end_lane_change(self) -> None:
+        """Forget the lane change in progress only (the rest of the episode state stays)."""
+        self._target_rel = 0
+        self._changing = False
+        self._crossed = False
 
     def reset(self, seed: int | None = None) -> None:
         """Reset the inner controller and the lane-change state."""
@@ -1058,6 +1066,7 @@ class Shield:
         )
         edges = road_edges(obs, self.track_angles_deg, ego)
         reasons = dict.fromkeys(FLAG_NAMES[1:], False)
+        self._lanes = read_lane_choice(obs)
 
         self._update_lane_change(ego, others, edges)
         steer = steer_in
@@ -1382,9 +1391,11 @@ class Shield:
         """Whether the ego may move into the lane on ``side`` (+1 left, -1 right) of its own:
         RSS holds there (:meth:`lane_safe`) and MOBIL's incentive is at least
         ``-a_threshold`` (the move makes nobody's situation worse by more than the changing
-        threshold; on an empty road it is 0). No lane there: the road edge rule applies."""
+        threshold; on an empty road it is 0). No lane there: the road edge rule applies, except
+        where the rangefinders see road beyond the line that is no lane of the ego's
+        (``laneChoice``: the opposite carriageway, a bus lane): that line is not crossed."""
         if not self.lane_exists(ego, edges, side):
-            return True
+            return not self._phantom_lane(ego, edges, side)
         if not self.lane_safe(ego, others, side):
             return False
         return self._mobil(ego, others, side).incentive >= -self.cfg.a_threshold_mps2
@@ -1407,7 +1418,23 @@ class Shield:
     # -- lane changes -------------------------------------------------------------------------
 
     def lane_exists(self, ego: EgoState, edges: RoadEdges, side: int) -> bool:
-        """A lane of ``laneWidth`` lies beside the ego's lane on ``side`` (+1 left, -1 right)."""
+        """A lane of ``laneWidth`` lies beside the ego's lane on ``side`` (+1 left, -1 right):
+        the rangefinders see the room for it and, where the observation has the
+        ``laneChoice`` key, the ego's edge has a lane there (never inside a junction)."""
+        if self._lanes is not None and not self._lanes.exists(side):
+            return False
+        return self._room_for_lane(ego, edges, side)
+
+    def _phantom_lane(self, ego: EgoState, edges: RoadEdges, side: int) -> bool:
+        """The rangefinders see room for a lane on ``side`` that ``laneChoice`` says is none of
+        the ego's edge's lanes (outside junctions, whose lane lines are no rule)."""
+        lanes = self._lanes
+        if lanes is None or lanes.in_junction or lanes.exists(side):
+            return False
+        return self._room_for_lane(ego, edges, side)
+
+    def _room_for_lane(self, ego: EgoState, edges: RoadEdges, side: int) -> bool:
+        """The rangefinders see room for a lane of ``laneWidth`` beside the ego's on ``side``."""
         if not edges.measured:
             return False
         room = edges.left if side > 0 else edges.right
@@ -1475,18 +1502,31 @@ class Shield:
         )
 
     def mobil_choice(self, ego: EgoState, others: Sequence[Other], edges: RoadEdges) -> int:
-        """The lane MOBIL picks: +1 left, -1 right, 0 stay (left wins a tie)."""
+        """The lane MOBIL picks: +1 left, -1 right, 0 stay (left wins a tie).
+
+        With the ``laneChoice`` key, a lane that does not continue along the route is never
+        picked, and from a lane that does not continue a change to one that does is taken
+        whenever it is safe (RSS and MOBIL's safety criterion), whatever the incentive (SUMO's
+        strategic lane change)."""
+        lanes = self._lanes
         best, best_incentive = 0, -math.inf
         for side in (1, -1):
             if not self.lane_exists(ego, edges, side) or not self.lane_safe(ego, others, side):
                 continue
+            if lanes is not None and not lanes.continues(side):
+                continue
             res = self._mobil(ego, others, side)
-            if res.change and res.incentive > best_incentive:
-                best, best_incentive = side, res.incentive
+            strategic = lanes is not None and not lanes.continues(0) and res.safe
+            incentive = math.inf if strategic else res.incentive
+            if (res.change or strategic) and incentive > best_incentive:
+                best, best_incentive = side, incentive
         return best
 
     def _update_lane_change(self, ego: EgoState, others: Sequence[Other], edges: RoadEdges) -> None:
         w = ego.lane_width
+        if self._lanes is not None and self._lanes.in_junction:
+            self._end_lane_change()  # no lane changes inside junctions: the inner steers
+            return
         if self._changing and self._prev_offset is not None:
             jump = ego.offset - self._prev_offset
             if jump < -0.5 * w:  # now in the lane to the left of the previous one

@@ -31,9 +31,11 @@ from numpy.typing import NDArray
 
 from drl_safety.env.attribution import HISTORY_S, Attribution, RelState, classify
 from drl_safety.env.config import REWARDS, EnvConfig
+from drl_safety.env.lanes import LaneChoices
 from drl_safety.env.placement import EgoPlacer
 from drl_safety.env.route import LaneReference, start_lane
 from drl_safety.env.sensors import (
+    LANE_CHOICE_KEY,
     N_NEIGHBOURS,
     NEIGHBOUR_RANGE_M,
     NEIGHBOURS_KEY,
@@ -213,6 +215,7 @@ class SumoDrivingEnv(gym.Env[Obs, NDArray[np.float32]]):
         )
         start_lane(self.road, self.route.edges[0], cfg.ego_lane, "SumoDrivingEnv")
         self.lane_ref = LaneReference(self.road, self.route)
+        self.lane_choices = LaneChoices(self.road, self.route)
         begin = cfg.begin_s
         if begin is None and self.route_file is not None:
             begin = earliest_departure(self.route_file)
@@ -772,6 +775,7 @@ class SumoDrivingEnv(gym.Env[Obs, NDArray[np.float32]]):
             ),
         }
         obs[SIGNAL_DISTANCE_KEY], obs[SIGNAL_STATE_KEY] = signal_obs(frame.signal)
+        obs[LANE_CHOICE_KEY] = self.lane_choices(frame.lane_point.lane)
         self.last_obs = obs
         return obs
 

@@ -71,6 +71,20 @@ SIGNAL_STATE_KEY = "signalState"
 SIGNAL_STATES = ("red", "amber", "green")
 SIGNAL_RANGE_M = SENSOR_RANGE_M
 
+#: The lanes the ego may change to (README "Lanes available", drl_safety.env.lanes): counts of
+#: the route edge's drivable same-direction lanes left and right of the reference lane, whether
+#: the lane left / the reference lane / the lane right connects to the route's next edge (1/0),
+#: and 1 inside a junction. Not part of the paper's DDPG inputs.
+LANE_CHOICE_KEY = "laneChoice"
+LANE_CHOICE_FIELDS = (
+    "lanesLeft",
+    "lanesRight",
+    "leftContinues",
+    "hereContinues",
+    "rightContinues",
+    "inJunction",
+)
+
 # Observation keys and their (size, low, high, normalising scale) for the flat vector; a key of
 # OBS_SHAPES has that shape (``size`` values in all, flattened row by row).
 OBS_LAYOUT: dict[str, tuple[int, float, float, float]] = {
@@ -91,6 +105,7 @@ OBS_LAYOUT: dict[str, tuple[int, float, float, float]] = {
     NEIGHBOURS_KEY: (N_NEIGHBOURS * len(NEIGHBOUR_COLUMNS), -np.inf, np.inf, SENSOR_RANGE_M),
     SIGNAL_DISTANCE_KEY: (1, 0.0, SIGNAL_RANGE_M, SIGNAL_RANGE_M),
     SIGNAL_STATE_KEY: (len(SIGNAL_STATES), 0.0, 1.0, 1.0),
+    LANE_CHOICE_KEY: (len(LANE_CHOICE_FIELDS), 0.0, np.inf, 1.0),
 }
 #: Keys whose observation is not a vector.
 OBS_SHAPES: dict[str, tuple[int, ...]] = {NEIGHBOURS_KEY: NEIGHBOURS_SHAPE}

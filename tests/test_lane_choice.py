@@ -1,0 +1,167 @@
+"""The ``laneChoice`` key (drl_safety.env.lanes) and the shield's use of it, in real SUMO.
+
+The nets are built in the tests (tests/lane_helpers.py, tests/signal_helpers.py). A shield
+without the key (:class:`WithoutLaneChoice`) reproduces what the shield did before the key
+existed: it trusted its rangefinders, which see the opposite carriageway as road.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+from lane_helpers import build_fork, build_two_way
+from signal_helpers import GRID_ROUTE, build_grid
+
+from drl_safety.controllers import make_controller
+from drl_safety.controllers.lane_choice import LaneChoice, read_lane_choice
+from drl_safety.env.lanes import LaneChoices
+from drl_safety.env.sensors import LANE_CHOICE_FIELDS, LANE_CHOICE_KEY, OBS_LAYOUT
+from drl_safety.experiments.runner import run_episode
+from drl_safety.world.events import SlowVehicle
+from drl_safety.world.road import Road
+from drl_safety.world.traffic import TrafficSpec
+
+
+class WithoutLaneChoice:
+    """A controller that hands ``inner`` the observation without the ``laneChoice`` key."""
+
+    def __init__(self, inner: Any) -> None:
+        self.inner = inner
+        self.name = f"{inner.name}-without-laneChoice"
+
+    @property
+    def last_commands(self) -> dict[str, np.ndarray]:
+        return self.inner.last_commands
+
+    def reset(self, seed: int | None = None) -> None:
+        self.inner.reset(seed)
+
+    def act(self, obs: Mapping[str, np.ndarray]) -> np.ndarray:
+        return self.inner.act({k: v for k, v in obs.items() if k != LANE_CHOICE_KEY})
+
+
+def _lanes(road: Road, choices: LaneChoices) -> dict[str, list[float]]:
+    return {ln.lane_id: choices(k).tolist() for k, ln in enumerate(road.lanes)}
+
+
+def test_the_key_on_a_fork_where_only_the_left_lane_turns(tmp_path: Path) -> None:
+    road = Road(build_fork(tmp_path))
+    left_turn = _lanes(road, LaneChoices(road, road.make_route(["w_in", "n_out"])))
+    # lanesLeft, lanesRight, leftContinues, hereContinues, rightContinues, inJunction
+    assert left_turn["w_in_0"] == [1, 0, 1, 0, 0, 0]
+    assert left_turn["w_in_1"] == [0, 1, 0, 1, 0, 0]
+    assert left_turn["n_out_0"] == [0, 0, 0, 1, 0, 0]  # the route's last edge: it continues
+    assert left_turn[":c_2_0"] == [0, 0, 0, 1, 0, 1]  # inside the junction
+    straight = _lanes(road, LaneChoices(road, road.make_route(["w_in", "e_out"])))
+    assert straight["w_in_0"] == [1, 0, 1, 1, 0, 0]
+    assert straight["w_in_1"] == [0, 1, 0, 1, 1, 0]
+    assert OBS_LAYOUT[LANE_CHOICE_KEY][0] == len(LANE_CHOICE_FIELDS) == 6
+
+
+def test_the_key_is_cached_read_only_and_in_the_observation(tmp_path: Path, env_factory) -> None:
+    env = env_factory(str(build_fork(tmp_path)), ego_route=["w_in", "n_out"], ego_lane=0)
+    obs, _ = env.reset(seed=0)
+    assert obs[LANE_CHOICE_KEY].tolist() == [1, 0, 1, 0, 0, 0]
+    assert env.observation_space[LANE_CHOICE_KEY].contains(obs[LANE_CHOICE_KEY])
+    again, *_ = env.step(np.zeros(2))
+    assert again[LANE_CHOICE_KEY] is obs[LANE_CHOICE_KEY]  # one array per lane
+    with pytest.raises(ValueError):
+        obs[LANE_CHOICE_KEY][0] = 5.0
+
+
+def test_reading_the_key() -> None:
+    assert read_lane_choice({}) is None
+    lc = read_lane_choice({LANE_CHOICE_KEY: np.array([0, 2, 0, 1, 1, 0], np.float32)})
+    assert lc == LaneChoice(0, 2, False, True, True, False)
+    assert not lc.exists(1) and lc.exists(-1) and lc.continues(-1) and not lc.continues(1)
+    junction = LaneChoice(1, 1, True, True, True, True)
+    assert not junction.exists(1) and not junction.exists(-1)
+    with pytest.raises(ValueError, match=r"laneChoice.*5 values.*lanesLeft"):
+        read_lane_choice({LANE_CHOICE_KEY: np.zeros(5, np.float32)})
+
+
+def _changes_into_no_lane(trace: Any, lanes_on_edge: int) -> int:
+    """Steps whose lane-change target lies beyond the edge's lanes."""
+    target = trace["lane_index"] + trace["target_lane"]
+    return int(((trace["target_lane"] != 0) & ((target < 0) | (target >= lanes_on_edge))).sum())
+
+
+@pytest.mark.parametrize("name", ["tracking+shield", "blend+shield"])
+def test_a_fork_the_shield_moves_to_the_lane_that_turns(
+    name: str, tmp_path: Path, env_factory
+) -> None:
+    """Start in the right lane, 400 m before a junction where only the left lane turns left."""
+    env = env_factory(
+        str(build_fork(tmp_path)), ego_route=["w_in", "n_out"], ego_lane=0, ego_speed=10.0
+    )
+    record, trace = run_episode(env, make_controller(name), seed=0, trace=True)
+    assert trace is not None
+    assert record["termination"] == "end_of_road", record
+    assert record["off_road"] == 0 and record["collision"] == 0
+    assert trace["edge_id"].iloc[-1] == "n_out"
+    # the shield changed lanes itself (SUMO's strategic change), to the left only
+    assert (trace["target_lane"] == 1).any() and not (trace["target_lane"] == -1).any()
+    before = trace[trace["edge_id"] == "w_in"]
+    assert before["lane_index"].iloc[-1] == 1  # in the turning lane at the junction
+
+
+def test_one_lane_with_a_slow_leader_the_shield_follows(tmp_path: Path, env_factory) -> None:
+    """A 1-lane road (one lane each way) and a car at 4 m/s 40 m ahead: without the key the
+    shield overtakes on the opposite carriageway; with it, it follows."""
+
+    def run(controller: Any) -> tuple[dict[str, Any], Any]:
+        env = env_factory(
+            str(build_two_way(tmp_path)),
+            ego_route=["a"],
+            ego_speed=10.0,
+            max_steps=400,
+            events=(SlowVehicle(ahead_m=40.0, speed_mps=4.0),),
+        )
+        record, trace = run_episode(env, controller, seed=0, trace=True)
+        env.close()
+        return record, trace
+
+    _, blind_trace = run(WithoutLaneChoice(make_controller("tracking+shield")))
+    assert _changes_into_no_lane(blind_trace, 1) > 0  # the old behaviour
+    record, trace = run(make_controller("tracking+shield"))
+    assert _changes_into_no_lane(trace, 1) == 0 and (trace["target_lane"] == 0).all()
+    assert record["collision"] == 0 and record["off_road"] == 0, record
+    assert record["termination"] is None or record["termination"] == "end_of_road", record
+    assert trace["lane_offset_m"].abs().max() < 1.6 - 0.9  # the car stayed in its lane
+    assert trace["speed_mps"].iloc[-50:].max() < 4.0 + 0.5  # behind the leader
+
+
+@pytest.mark.parametrize("name", ["tracking+shield", "blend+shield"])
+def test_the_grid_queue_behind_a_red_stays_on_its_carriageway(
+    name: str, tmp_path: Path, env_factory
+) -> None:
+    """The grid city with 20 cars (seed 0): without the key the shield changed into a lane
+    that is not there (the opposite carriageway, or beside the rightmost lane) and left the
+    road; with it, no such change, and no off_road or backwards end."""
+    net = str(build_grid(tmp_path))
+
+    def run(controller: Any) -> tuple[dict[str, Any], Any]:
+        env = env_factory(
+            net,
+            ego_route=list(GRID_ROUTE),
+            ego_speed=8.0,
+            max_steps=1500,
+            traffic=TrafficSpec(count=20),
+        )
+        record, trace = run_episode(env, controller, seed=0, trace=True)
+        env.close()
+        return record, trace
+
+    if name == "tracking+shield":  # reproduce the bug first
+        blind, blind_trace = run(WithoutLaneChoice(make_controller(name)))
+        assert _changes_into_no_lane(blind_trace, 2) > 0
+        assert blind["termination"] in ("off_road", "backwards"), blind
+    record, trace = run(make_controller(name))
+    assert _changes_into_no_lane(trace, 2) == 0
+    assert record["termination"] not in ("off_road", "backwards"), record
+    assert record["ego_at_fault"] != 1, record
+    assert record["red_light_entries"] == 0
