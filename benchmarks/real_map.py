@@ -40,7 +40,6 @@ import numpy as np
 
 from drl_safety.controllers import Controller, make_controller
 from drl_safety.env.driving_env import SumoDrivingEnv
-from drl_safety.env.sensors import LANE_CHOICE_KEY  # "laneChoice"
 from drl_safety.experiments.runner import run_episode
 
 
@@ -111,11 +110,11 @@ def speed(args: argparse.Namespace) -> None:
 
 def _left_route(env: SumoDrivingEnv) -> bool:
     """The ego's centre is off its route edge's carriageway outside a junction."""
-    obs = env.last_obs
-    assert obs is not None
-    lanes = obs.get(LANE_CHOICE_KEY)
-    in_junction = lanes is not None and lanes[5] > 0.5
-    return bool(abs(float(obs["trackPos"][0])) > 1.0 and not in_junction)
+    obs, st = env.last_obs, env.state
+    assert obs is not None and st is not None
+    if abs(float(obs["trackPos"][0])) <= 1.0:
+        return False
+    return not env.road.lanes[env.lane_ref.locate(st.x, st.y).lane].internal
 
 
 def _episode(env: SumoDrivingEnv, ctrl: Controller, seed: int) -> dict[str, Any]:

@@ -30,11 +30,11 @@ def _netconvert(out_dir: Path, nodes: str, edges: str, connections: str | None =
     return net
 
 
-def build_fork(out_dir: Path) -> Path:
-    """The fork (module docstring)."""
+def build_fork(out_dir: Path, north: tuple[float, float] = (0.0, 200.0)) -> Path:
+    """The fork (module docstring); ``n_out`` ends at ``north`` (the junction at the origin)."""
     nodes = (
         '  <node id="w" x="-400" y="0"/>\n  <node id="c" x="0" y="0" type="priority"/>\n'
-        '  <node id="e" x="200" y="0"/>\n  <node id="n" x="0" y="200"/>\n'
+        f'  <node id="e" x="200" y="0"/>\n  <node id="n" x="{north[0]}" y="{north[1]}"/>\n'
     )
     edge = '  <edge id="{}" from="{}" to="{}" numLanes="{}" speed="13.89"/>\n'
     edges = edge.format("w_in", "w", "c", 2) + edge.format("e_out", "c", "e", 2)

@@ -20,8 +20,8 @@ from drl_safety.controllers import make_controller
 from drl_safety.controllers.lane_choice import LaneChoice, read_lane_choice
 from drl_safety.env.lanes import LaneChoices
 from drl_safety.env.sensors import LANE_CHOICE_FIELDS, LANE_CHOICE_KEY, OBS_LAYOUT
-from drl_safety.experiments.runner import run_episode
-from drl_safety.world.events import SlowVehicle
+from drl_safety.experiments.runner import make_env_for, run_episode
+from drl_safety.experiments.scenario import load_scenario
 from drl_safety.world.road import Road
 from drl_safety.world.traffic import TrafficSpec
 
@@ -85,8 +85,10 @@ def test_reading_the_key() -> None:
 
 
 def _changes_into_no_lane(trace: Any, lanes_on_edge: int) -> int:
-    """Steps whose lane-change target lies beyond the edge's lanes."""
-    target = trace["lane_index"] + trace["target_lane"]
+    """Steps whose lane-change target lies beyond the edge's lanes (a trace row has the lane
+    after its step, the command was chosen in the lane of the row before)."""
+    seen = trace["lane_index"].shift(1).fillna(trace["lane_index"].iloc[0])
+    target = seen + trace["target_lane"]
     return int(((trace["target_lane"] != 0) & ((target < 0) | (target >= lanes_on_edge))).sum())
 
 
@@ -94,43 +96,60 @@ def _changes_into_no_lane(trace: Any, lanes_on_edge: int) -> int:
 def test_a_fork_the_shield_moves_to_the_lane_that_turns(
     name: str, tmp_path: Path, env_factory
 ) -> None:
-    """Start in the right lane, 400 m before a junction where only the left lane turns left."""
-    env = env_factory(
-        str(build_fork(tmp_path)), ego_route=["w_in", "n_out"], ego_lane=0, ego_speed=10.0
-    )
+    """Start in the right lane, 400 m before a junction where only the left lane turns left
+    (by 45 degrees): the shield changes to the left lane by itself, long before the lane
+    reference hands over (100 m before the end), and never to the right. ``tracking+shield``
+    then takes the turn and reaches the route's end; ``blend+shield`` (DDPG's part does not
+    follow a route's turn) is only asked to be in the turning lane at the junction."""
+    net = build_fork(tmp_path, north=(200.0, 200.0))
+    env = env_factory(str(net), ego_route=["w_in", "n_out"], ego_lane=0, ego_speed=10.0)
     record, trace = run_episode(env, make_controller(name), seed=0, trace=True)
     assert trace is not None
-    assert record["termination"] == "end_of_road", record
-    assert record["off_road"] == 0 and record["collision"] == 0
-    assert trace["edge_id"].iloc[-1] == "n_out"
-    # the shield changed lanes itself (SUMO's strategic change), to the left only
     assert (trace["target_lane"] == 1).any() and not (trace["target_lane"] == -1).any()
-    before = trace[trace["edge_id"] == "w_in"]
-    assert before["lane_index"].iloc[-1] == 1  # in the turning lane at the junction
+    first_change = trace.index[trace["target_lane"] == 1][0]
+    assert trace.loc[first_change, "t_s"] < 2.0  # at the start, 400 m before the junction
+    on_w_in = trace[trace["edge_id"] == "w_in"]
+    assert on_w_in["lane_index"].iloc[-1] == 1  # in the turning lane at the junction
+    assert record["collision"] == 0
+    if name == "tracking+shield":
+        assert record["termination"] == "end_of_road", record
+        assert record["off_road"] == 0 and trace["edge_id"].iloc[-1] == "n_out"
 
 
 def test_one_lane_with_a_slow_leader_the_shield_follows(tmp_path: Path, env_factory) -> None:
     """A 1-lane road (one lane each way) and a car at 4 m/s 40 m ahead: without the key the
     shield overtakes on the opposite carriageway; with it, it follows."""
 
+    toml = tmp_path / "slow_leader.toml"
+    toml.write_text(
+        f"""name = "slow_leader"
+net = "{build_two_way(tmp_path)}"
+ego_route = ["a"]
+duration_s = 40.0
+[ego]
+speed_mps = 10.0
+start_pos_m = 20.0
+[[events]]
+type = "slow_vehicle"
+ahead_m = 40.0
+speed_mps = 4.0
+"""
+    )
+    scenario = load_scenario(toml)
+
     def run(controller: Any) -> tuple[dict[str, Any], Any]:
-        env = env_factory(
-            str(build_two_way(tmp_path)),
-            ego_route=["a"],
-            ego_speed=10.0,
-            max_steps=400,
-            events=(SlowVehicle(ahead_m=40.0, speed_mps=4.0),),
-        )
-        record, trace = run_episode(env, controller, seed=0, trace=True)
-        env.close()
-        return record, trace
+        env = make_env_for(scenario, controller)
+        try:
+            return run_episode(env, controller, seed=0, trace=True)
+        finally:
+            env.close()
 
     _, blind_trace = run(WithoutLaneChoice(make_controller("tracking+shield")))
     assert _changes_into_no_lane(blind_trace, 1) > 0  # the old behaviour
     record, trace = run(make_controller("tracking+shield"))
     assert _changes_into_no_lane(trace, 1) == 0 and (trace["target_lane"] == 0).all()
     assert record["collision"] == 0 and record["off_road"] == 0, record
-    assert record["termination"] is None or record["termination"] == "end_of_road", record
+    assert record["termination"] in ("time_limit", "end_of_road"), record
     assert trace["lane_offset_m"].abs().max() < 1.6 - 0.9  # the car stayed in its lane
     assert trace["speed_mps"].iloc[-50:].max() < 4.0 + 0.5  # behind the leader
 

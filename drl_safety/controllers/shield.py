@@ -156,6 +156,8 @@ from drl_safety.env.sensors import (
     NEIGHBOURS_SHAPE,
     SENSOR_RANGE_M,
     TRACK_PRESETS,
+    TURN_AHEAD_KEY,
+    TURN_RANGE_M,
 )
 from drl_safety.errors import ConfigError
 
@@ -177,6 +179,8 @@ _EDGE_GRID = 21  # steering commands tried by the edge clamp before bisecting
 _FALLBACK_GRID = 201  # commands tried for the least-bad one where none keeps the limit
 _CORRIDOR_TOL_M = 0.15  # the corridor holds the lanes the footprint overlaps by more [m]
 _CHANGE_EPS = 1e-6  # a command changed by more than this counts as an intervention
+#: Rule 5b slows for a junction's turn at this fraction of b_min (a comfortable approach).
+_TURN_DECEL_FRACTION = 0.5
 
 
 def neighbours_array(rows: Sequence[Sequence[float] | Mapping[str, float]]) -> NDArray[np.float32]:
@@ -515,6 +519,14 @@ class ShieldConfig(Config):
         le=1.0,
         help="rule 5: the speed is capped where the fitted road curvature would need more than "
         "this fraction of the cornering limit (the road generator's 80 % grip rule)",
+    )
+    turn_lat_accel_fraction: float = param(
+        0.4,
+        gt=0.0,
+        le=1.0,
+        help="rule 5b (the turnAhead key): the speed through the route's next junction path is "
+        "capped at sqrt(this fraction of the cornering limit x the path's radius); below the "
+        "curve rule's fraction since a tracker lags the path in a junction's tight turn",
     )
     curvature_steps: int = param(
         5,
@@ -916,6 +928,13 @@ def edge_steering_bounds(
     return lo, hi
 
 
+def _min_bound(a: float | None, b: float | None) -> float | None:
+    """The tighter of two optional upper bounds."""
+    if a is None:
+        return b
+    return a if b is None else min(a, b)
+
+
 def lateral_gap(ego: EgoState, other: Other, limits: EgoLimits) -> float:
     """Lateral gap [m] between the footprints (negative: overlapping laterally)."""
     ext = 0.5 * limits.width_m * abs(math.cos(ego.heading)) + 0.5 * limits.length_m * abs(
@@ -1106,7 +1125,7 @@ class Shield:
             reasons["longitudinal"] = True
         self._curvatures.append(edges.curvature if edges.measured else 0.0)
         del self._curvatures[: -self.cfg.curvature_steps]
-        speed_bound = self._speed_bound(ego, edges)
+        speed_bound = _min_bound(self._speed_bound(ego, edges), self._turn_bound(obs, ego))
         if speed_bound is not None and accel > speed_bound:
             accel = speed_bound
             reasons["speed"] = True
@@ -1334,6 +1353,36 @@ class Shield:
         if ego.v_long + self._a_cap(ego) * self.rho_s <= v_max:
             return None
         a = max((v_max - ego.v_long) / self.rho_s, -self.b_min_ego)
+        return self.command_for_accel(a, ego)
+
+    def turn_speed(self, radius_m: float) -> float:
+        """Rule 5b's speed [m/s] through a junction path of radius ``radius_m``."""
+        a_lat = self.cfg.turn_lat_accel_fraction * self.limits.lateral_accel_max_mps2
+        return math.sqrt(a_lat * radius_m)
+
+    def _turn_bound(self, obs: Mapping[str, np.ndarray], ego: EgoState) -> float | None:
+        """Rule 5b: the acceleration command bound that keeps the speed under the profile
+        ``sqrt(v_turn^2 + 2 b d)`` to the route's next junction path ``d`` metres ahead (the
+        ``turnAhead`` key; ``v_turn`` its :meth:`turn_speed`, ``b`` half of b_min), reached
+        within one response time, braking at most at b_min (full brake where the profile is
+        already far below). None without the key or a turn in range, or where full throttle
+        for a step stays under the profile."""
+        raw = obs.get(TURN_AHEAD_KEY)
+        if raw is None:
+            return None
+        dist, radius = (float(x) for x in np.asarray(raw, dtype=float).ravel()[:2])
+        if radius >= TURN_RANGE_M:
+            return None
+        v_turn = self.turn_speed(radius)
+        v_allowed = math.sqrt(v_turn * v_turn + _TURN_DECEL_FRACTION * self.b_min_ego * dist * 2.0)
+        v = ego.v_long
+        if v + self._a_cap(ego) * self.rho_s <= v_allowed:
+            return None
+        a = (v_allowed - v) / self.rho_s
+        if v - v_allowed > self.b_min_ego * self.rho_s * 2.0:  # far above: brake up to full
+            a = max(a, -self.limits.max_decel_mps2)
+        else:
+            a = max(a, -self.b_min_ego)
         return self.command_for_accel(a, ego)
 
     def _signal_bound(self, obs: Mapping[str, np.ndarray], ego: EgoState) -> float | None:

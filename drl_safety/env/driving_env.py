@@ -31,7 +31,7 @@ from numpy.typing import NDArray
 
 from drl_safety.env.attribution import HISTORY_S, Attribution, RelState, classify
 from drl_safety.env.config import REWARDS, EnvConfig
-from drl_safety.env.lanes import LaneChoices
+from drl_safety.env.lanes import LaneChoices, TurnAhead
 from drl_safety.env.placement import EgoPlacer
 from drl_safety.env.route import LaneReference, start_lane
 from drl_safety.env.sensors import (
@@ -42,6 +42,7 @@ from drl_safety.env.sensors import (
     NEIGHBOURS_SHAPE,
     SIGNAL_DISTANCE_KEY,
     SIGNAL_STATE_KEY,
+    TURN_AHEAD_KEY,
     opponent_sectors,
     rangefinders,
 )
@@ -216,6 +217,7 @@ class SumoDrivingEnv(gym.Env[Obs, NDArray[np.float32]]):
         start_lane(self.road, self.route.edges[0], cfg.ego_lane, "SumoDrivingEnv")
         self.lane_ref = LaneReference(self.road, self.route)
         self.lane_choices = LaneChoices(self.road, self.route)
+        self.turn_ahead = TurnAhead(self.road, self.route)
         begin = cfg.begin_s
         if begin is None and self.route_file is not None:
             begin = earliest_departure(self.route_file)
@@ -776,6 +778,7 @@ class SumoDrivingEnv(gym.Env[Obs, NDArray[np.float32]]):
         }
         obs[SIGNAL_DISTANCE_KEY], obs[SIGNAL_STATE_KEY] = signal_obs(frame.signal)
         obs[LANE_CHOICE_KEY] = self.lane_choices(frame.lane_point.lane)
+        obs[TURN_AHEAD_KEY] = self.turn_ahead(frame.lane_point)
         self.last_obs = obs
         return obs
 

@@ -17,15 +17,28 @@ For the ego's reference lane (:mod:`drl_safety.env.route`, the lane ``laneOffset
 
 The values depend only on the lane, so they are computed once per lane and cached (read-only
 arrays shared by every step on that lane).
+
+The ``turnAhead`` key (:class:`TurnAhead`): the distance along the reference lane to its end
+(the route's next junction; 0 on an internal lane) and the radius of the junction path from
+that lane to the route's next edge: the path's length over its heading change, from the
+direction at the lane's end to the next edge's first lane's start (an internal lane: its own
+length over its own heading change); where the lane has no connection to the next edge, the
+tightest of the edge's paths. Capped at :data:`~drl_safety.env.sensors.TURN_RANGE_M`; both
+capped on the last edge of an open route. The radius is cached per lane; the distance costs a
+subtraction a step.
 """
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
+import sumolib
 from numpy.typing import NDArray
 
-from drl_safety.env.sensors import LANE_CHOICE_FIELDS
-from drl_safety.world.road import Road, Route
+from drl_safety.env.sensors import LANE_CHOICE_FIELDS, TURN_RANGE_M
+from drl_safety.world.geometry import wrap_angle
+from drl_safety.world.road import LanePoint, Road, Route, via_chain
 
 
 class LaneChoices:
@@ -66,4 +79,74 @@ class LaneChoices:
         return tuple(float(v) for v in values)
 
 
-__all__ = ["LaneChoices"]
+def _heading(shape: list[tuple[float, float]], end: bool) -> float:
+    """Direction [rad] of a lane shape's last (``end``) or first segment."""
+    (x0, y0), (x1, y1) = (shape[-2], shape[-1]) if end else (shape[0], shape[1])
+    return math.atan2(y1 - y0, x1 - x0)
+
+
+def _radius(length: float, turn: float) -> float:
+    """Radius [m] of a path of ``length`` turning by ``turn`` [rad], capped."""
+    return min(TURN_RANGE_M, length / max(abs(turn), 1e-9))
+
+
+class TurnAhead:
+    """The ``turnAhead`` values of the ego's reference lane for ``route`` (module docstring)."""
+
+    def __init__(self, road: Road, route: Route) -> None:
+        self.road = road
+        self.route = route
+        self._next = {e: route.edges[i + 1] for i, e in enumerate(route.edges[:-1])}
+        if route.closed:
+            self._next[route.edges[-1]] = route.edges[0]
+        self._radius: dict[int, float] = {}
+
+    def __call__(self, lp: LanePoint) -> NDArray[np.float32]:
+        """The key's values at the reference lane point ``lp`` (a fresh array)."""
+        radius = self._radius.get(lp.lane)
+        if radius is None:
+            radius = self._radius[lp.lane] = self._compute(lp.lane)
+        info = self.road.lanes[lp.lane]
+        if radius >= TURN_RANGE_M:
+            return np.array([TURN_RANGE_M, TURN_RANGE_M], np.float32)
+        dist = 0.0 if info.internal else min(TURN_RANGE_M, max(0.0, info.length - lp.s))
+        return np.array([dist, radius], np.float32)
+
+    def _compute(self, lane: int) -> float:
+        info = self.road.lanes[lane]
+        net = self.road.net
+        if info.internal:
+            shape = net.getLane(info.lane_id).getShape()
+            if len(shape) < 2:
+                return TURN_RANGE_M
+            return _radius(info.length, wrap_angle(_heading(shape, True) - _heading(shape, False)))
+        nxt = self._next.get(info.edge_id)
+        if nxt is None:
+            return TURN_RANGE_M
+        own = [self._path_radius(c) for c in self._conns(info.lane_id, nxt)]
+        if own:
+            return min(own)
+        radii = [
+            self._path_radius(c)
+            for k in self.road.edge_lanes[info.edge_id]
+            for c in self._conns(self.road.lanes[k].lane_id, nxt)
+        ]
+        return min(radii, default=TURN_RANGE_M)
+
+    def _conns(self, lane_id: str, to_edge: str) -> list[sumolib.net.connection.Connection]:
+        lane = self.road.net.getLane(lane_id)
+        return [c for c in lane.getOutgoing() if c.getTo().getID() == to_edge]
+
+    def _path_radius(self, conn: sumolib.net.connection.Connection) -> float:
+        net = self.road.net
+        length = sum(net.getLane(v).getLength() for v in via_chain(net, conn))
+        if length <= 0.0:
+            return TURN_RANGE_M
+        turn = wrap_angle(
+            _heading(conn.getToLane().getShape(), False)
+            - _heading(conn.getFromLane().getShape(), True)
+        )
+        return _radius(length, turn)
+
+
+__all__ = ["LaneChoices", "TurnAhead"]

@@ -85,6 +85,13 @@ LANE_CHOICE_FIELDS = (
     "inJunction",
 )
 
+#: The route's next turn (README "Lanes available", drl_safety.env.lanes): the distance [m]
+#: along the reference lane to the route's next junction path (0 inside a junction) and that
+#: path's radius [m] (its length over its heading change), both capped at TURN_RANGE_M (no
+#: turn: both TURN_RANGE_M). Not part of the paper's DDPG inputs.
+TURN_AHEAD_KEY = "turnAhead"
+TURN_RANGE_M = SENSOR_RANGE_M
+
 # Observation keys and their (size, low, high, normalising scale) for the flat vector; a key of
 # OBS_SHAPES has that shape (``size`` values in all, flattened row by row).
 OBS_LAYOUT: dict[str, tuple[int, float, float, float]] = {
@@ -106,6 +113,7 @@ OBS_LAYOUT: dict[str, tuple[int, float, float, float]] = {
     SIGNAL_DISTANCE_KEY: (1, 0.0, SIGNAL_RANGE_M, SIGNAL_RANGE_M),
     SIGNAL_STATE_KEY: (len(SIGNAL_STATES), 0.0, 1.0, 1.0),
     LANE_CHOICE_KEY: (len(LANE_CHOICE_FIELDS), 0.0, np.inf, 1.0),
+    TURN_AHEAD_KEY: (2, 0.0, TURN_RANGE_M, TURN_RANGE_M),
 }
 #: Keys whose observation is not a vector.
 OBS_SHAPES: dict[str, tuple[int, ...]] = {NEIGHBOURS_KEY: NEIGHBOURS_SHAPE}
