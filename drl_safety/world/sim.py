@@ -296,6 +296,20 @@ class Sim:
         except libsumo.TraCIException:
             libsumo.vehicle.moveToXY(EGO_ID, "", -1, fx, fy, angle, keepRoute=2)
 
+    def keep_ego_route(self, edges: Sequence[str]) -> None:
+        """Give the ego back the route ``edges`` (from its current edge on) where a free
+        placement (``moveToXY`` keepRoute=2) replaced it by the current edge alone: SUMO
+        would let the ego arrive, i.e. drop it, at that edge's end. Nothing on an internal
+        lane, off ``edges``, or where the route still goes on."""
+        road = libsumo.vehicle.getRoadID(EGO_ID)
+        if not road or road.startswith(":") or road not in edges:
+            return
+        if len(libsumo.vehicle.getRoute(EGO_ID)) - libsumo.vehicle.getRouteIndex(EGO_ID) > 1:
+            return
+        rest = list(edges[list(edges).index(road) :])
+        if len(rest) > 1:
+            libsumo.vehicle.setRoute(EGO_ID, rest)
+
     def place_ego_on_lane(self, lane_id: str, front_pos: float, speed: float) -> bool:
         """Put the ego on lane ``lane_id`` (its centre) with its front bumper at ``front_pos``
         [m, SUMO lane position] at the END of the next step, moving at ``speed`` [m/s].
