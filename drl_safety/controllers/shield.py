@@ -62,6 +62,9 @@ action for exactly one step, with no delay and no brake lag (``world/vehicle.py`
    junctions) is no curve. Optionally (``speed_limit_cap``, off by default) also the lane's
    ``speedLimit``, a legal limit rather than a safety one: on by default it would override a
    learner that drives above the limit at most steps.
+   Rule 5b (the ``turnAhead`` key): before the route's next junction path of radius ``R``,
+   ``d`` metres ahead, the speed stays under ``sqrt(v_turn^2 + b_min d)`` with
+   ``v_turn = sqrt(turn_lat_accel_fraction a_lat_max R)`` (flag ``speed``).
 5. **Overtaking** (MOBIL, :mod:`drl_safety.controllers.mobil`): with no lane change active the
    shield evaluates the left and the right lane (where the road edge says a lane of
    ``laneWidth`` exists) with IDM accelerations of the ego and of the old and new followers;
@@ -76,6 +79,13 @@ action for exactly one step, with no delay and no brake lag (``world/vehicle.py`
    the ego has not yet crossed if the target lane stops being safe. It ends once the ego is
    within ``lane_change_done_m`` of the target lane's centre (an abort also once the footprint
    is back inside the old lane); then the inner controller steers again, under rule 2b.
+   **Lanes available** (the ``laneChoice`` key, :mod:`drl_safety.controllers.lane_choice`;
+   without it the rangefinders alone decide): a lane exists only where the ego's edge has one
+   there as well, never inside a junction (a change in progress there is dropped); a lane that
+   does not continue along the route is never picked; from a lane that does not continue, a
+   change to one that does starts as soon as it is safe (RSS and MOBIL's safety criterion,
+   any incentive: SUMO's strategic change). A lane line with road beyond it that is no lane
+   of the ego's edge (the opposite carriageway) is not crossed (rule 2b).
 
 6. **Traffic lights** (:mod:`drl_safety.controllers.signals`, from the ``signalDistance`` and
    ``signalState`` keys): on red, and on amber where the ego can stop braking at most the
