@@ -62,15 +62,14 @@ def test_the_key_on_a_fork_where_only_the_left_lane_turns(tmp_path: Path) -> Non
     assert OBS_LAYOUT[LANE_CHOICE_KEY][0] == len(LANE_CHOICE_FIELDS) == 6
 
 
-def test_the_key_is_cached_read_only_and_in_the_observation(tmp_path: Path, env_factory) -> None:
+def test_the_key_is_in_the_observation_fresh_each_step(tmp_path: Path, env_factory) -> None:
     env = env_factory(str(build_fork(tmp_path)), ego_route=["w_in", "n_out"], ego_lane=0)
     obs, _ = env.reset(seed=0)
     assert obs[LANE_CHOICE_KEY].tolist() == [1, 0, 1, 0, 0, 0]
     assert env.observation_space[LANE_CHOICE_KEY].contains(obs[LANE_CHOICE_KEY])
+    obs[LANE_CHOICE_KEY][0] = 5.0  # the user's copy: the next step is not affected
     again, *_ = env.step(np.zeros(2))
-    assert again[LANE_CHOICE_KEY] is obs[LANE_CHOICE_KEY]  # one array per lane
-    with pytest.raises(ValueError):
-        obs[LANE_CHOICE_KEY][0] = 5.0
+    assert again[LANE_CHOICE_KEY].tolist() == [1, 0, 1, 0, 0, 0]
 
 
 def test_reading_the_key() -> None:

@@ -15,8 +15,8 @@ For the ego's reference lane (:mod:`drl_safety.env.route`, the lane ``laneOffset
 - ``inJunction``: 1 on an internal (junction) lane, where there is no lane to change to
   (both counts 0, ``hereContinues`` 1).
 
-The values depend only on the lane, so they are computed once per lane and cached (read-only
-arrays shared by every step on that lane).
+The values depend only on the lane, so they are computed once per lane and cached; each call
+returns a copy (an env returns fresh observation data every step).
 
 The ``turnAhead`` key (:class:`TurnAhead`): the distance along the reference lane to its end
 (the route's next junction; 0 on an internal lane) and the radius of the junction path from
@@ -50,13 +50,11 @@ class LaneChoices:
         self._cache: dict[int, NDArray[np.float32]] = {}
 
     def __call__(self, lane: int) -> NDArray[np.float32]:
-        """The key's values for Road lane index ``lane`` (a read-only array)."""
+        """The key's values for Road lane index ``lane`` (a fresh array)."""
         out = self._cache.get(lane)
         if out is None:
-            out = np.array(self._compute(lane), np.float32)
-            out.setflags(write=False)
-            self._cache[lane] = out
-        return out
+            out = self._cache[lane] = np.array(self._compute(lane), np.float32)
+        return out.copy()
 
     def _compute(self, lane: int) -> tuple[float, ...]:
         info = self.road.lanes[lane]
