@@ -20,9 +20,9 @@ returns a copy (an env returns fresh observation data every step).
 
 The ``turnAhead`` key (:class:`TurnAhead`): the distance along the reference lane to its end
 (the route's next junction; 0 on an internal lane) and the radius of the junction path from
-that lane to the route's next edge: the path's length over its heading change, from the
-direction at the lane's end to the next edge's first lane's start (an internal lane: its own
-length over its own heading change); where the lane has no connection to the next edge, the
+that lane to the route's next edge: the heading change from the path's first to its last
+segment over the length between those segments' midpoints (an internal lane: its own shape);
+where the lane has no connection to the next edge, the
 tightest of the edge's paths. Capped at :data:`~drl_safety.env.sensors.TURN_RANGE_M`; both
 capped on the last edge of an open route. The radius is cached per lane; the distance costs a
 subtraction a step.
@@ -30,6 +30,7 @@ subtraction a step.
 
 from __future__ import annotations
 
+import itertools
 import math
 
 import numpy as np
@@ -77,14 +78,17 @@ class LaneChoices:
         return tuple(float(v) for v in values)
 
 
-def _heading(shape: list[tuple[float, float]], end: bool) -> float:
-    """Direction [rad] of a lane shape's last (``end``) or first segment."""
-    (x0, y0), (x1, y1) = (shape[-2], shape[-1]) if end else (shape[0], shape[1])
-    return math.atan2(y1 - y0, x1 - x0)
-
-
-def _radius(length: float, turn: float) -> float:
-    """Radius [m] of a path of ``length`` turning by ``turn`` [rad], capped."""
+def _shape_radius(shape: list[tuple[float, float]]) -> float:
+    """Radius [m] of a polyline path, capped: the heading change from its first to its last
+    segment over the path length between those segments' midpoints (a straight segment, or
+    one segment alone, turns by nothing)."""
+    if len(shape) < 3:
+        return TURN_RANGE_M
+    seg = [math.dist(p, q) for p, q in itertools.pairwise(shape)]
+    (x0, y0), (x1, y1) = shape[0], shape[1]
+    (x2, y2), (x3, y3) = shape[-2], shape[-1]
+    turn = wrap_angle(math.atan2(y3 - y2, x3 - x2) - math.atan2(y1 - y0, x1 - x0))
+    length = sum(seg) - 0.5 * (seg[0] + seg[-1])
     return min(TURN_RANGE_M, length / max(abs(turn), 1e-9))
 
 
@@ -114,10 +118,7 @@ class TurnAhead:
         info = self.road.lanes[lane]
         net = self.road.net
         if info.internal:
-            shape = net.getLane(info.lane_id).getShape()
-            if len(shape) < 2:
-                return TURN_RANGE_M
-            return _radius(info.length, wrap_angle(_heading(shape, True) - _heading(shape, False)))
+            return _shape_radius(net.getLane(info.lane_id).getShape())
         nxt = self._next.get(info.edge_id)
         if nxt is None:
             return TURN_RANGE_M
@@ -136,15 +137,13 @@ class TurnAhead:
         return [c for c in lane.getOutgoing() if c.getTo().getID() == to_edge]
 
     def _path_radius(self, conn: sumolib.net.connection.Connection) -> float:
+        """The junction path's radius: its internal lanes' shapes joined."""
         net = self.road.net
-        length = sum(net.getLane(v).getLength() for v in via_chain(net, conn))
-        if length <= 0.0:
-            return TURN_RANGE_M
-        turn = wrap_angle(
-            _heading(conn.getToLane().getShape(), False)
-            - _heading(conn.getFromLane().getShape(), True)
-        )
-        return _radius(length, turn)
+        shape: list[tuple[float, float]] = []
+        for v in via_chain(net, conn):
+            part = [tuple(p[:2]) for p in net.getLane(v).getShape()]
+            shape += part[1:] if shape and math.dist(shape[-1], part[0]) < 1e-6 else part
+        return _shape_radius(shape)
 
 
 __all__ = ["LaneChoices", "TurnAhead"]
