@@ -62,6 +62,9 @@ action for exactly one step, with no delay and no brake lag (``world/vehicle.py`
    junctions) is no curve. Optionally (``speed_limit_cap``, off by default) also the lane's
    ``speedLimit``, a legal limit rather than a safety one: on by default it would override a
    learner that drives above the limit at most steps.
+   Rule 5b (the ``turnAhead`` key): before the route's next junction path of radius ``R``,
+   ``d`` metres ahead, the speed stays under ``sqrt(v_turn^2 + b_min d)`` with
+   ``v_turn = sqrt(turn_lat_accel_fraction a_lat_max R)`` (flag ``speed``).
 5. **Overtaking** (MOBIL, :mod:`drl_safety.controllers.mobil`): with no lane change active the
    shield evaluates the left and the right lane (where the road edge says a lane of
    ``laneWidth`` exists) with IDM accelerations of the ego and of the old and new followers;
@@ -76,6 +79,13 @@ action for exactly one step, with no delay and no brake lag (``world/vehicle.py`
    the ego has not yet crossed if the target lane stops being safe. It ends once the ego is
    within ``lane_change_done_m`` of the target lane's centre (an abort also once the footprint
    is back inside the old lane); then the inner controller steers again, under rule 2b.
+   **Lanes available** (the ``laneChoice`` key, :mod:`drl_safety.controllers.lane_choice`;
+   without it the rangefinders alone decide): a lane exists only where the ego's edge has one
+   there as well, never inside a junction (a change in progress there is dropped); a lane that
+   does not continue along the route is never picked; from a lane that does not continue, a
+   change to one that does starts as soon as it is safe (RSS and MOBIL's safety criterion,
+   any incentive: SUMO's strategic change). A lane line with road beyond it that is no lane
+   of the ego's edge (the opposite carriageway) is not crossed (rule 2b).
 
 6. **Traffic lights** (:mod:`drl_safety.controllers.signals`, from the ``signalDistance`` and
    ``signalState`` keys): on red, and on amber where the ego can stop braking at most the
@@ -145,6 +155,7 @@ from drl_safety import rss
 from drl_safety.config import Config, param
 from drl_safety.controllers.base import Controller, clip_unit, make_action, obs_scalar
 from drl_safety.controllers.config import TrackingConfig
+from drl_safety.controllers.lane_choice import LaneChoice, read_lane_choice
 from drl_safety.controllers.mobil import Car, IdmParams, MobilResult, mobil
 from drl_safety.controllers.signals import SignalStop
 from drl_safety.controllers.tracking import tracking_steering
@@ -155,6 +166,8 @@ from drl_safety.env.sensors import (
     NEIGHBOURS_SHAPE,
     SENSOR_RANGE_M,
     TRACK_PRESETS,
+    TURN_AHEAD_KEY,
+    TURN_RANGE_M,
 )
 from drl_safety.errors import ConfigError
 
@@ -176,6 +189,8 @@ _EDGE_GRID = 21  # steering commands tried by the edge clamp before bisecting
 _FALLBACK_GRID = 201  # commands tried for the least-bad one where none keeps the limit
 _CORRIDOR_TOL_M = 0.15  # the corridor holds the lanes the footprint overlaps by more [m]
 _CHANGE_EPS = 1e-6  # a command changed by more than this counts as an intervention
+#: Rule 5b slows for a junction's turn at this fraction of b_min (a comfortable approach).
+_TURN_DECEL_FRACTION = 0.5
 
 
 def neighbours_array(rows: Sequence[Sequence[float] | Mapping[str, float]]) -> NDArray[np.float32]:
@@ -514,6 +529,14 @@ class ShieldConfig(Config):
         le=1.0,
         help="rule 5: the speed is capped where the fitted road curvature would need more than "
         "this fraction of the cornering limit (the road generator's 80 % grip rule)",
+    )
+    turn_lat_accel_fraction: float = param(
+        0.4,
+        gt=0.0,
+        le=1.0,
+        help="rule 5b (the turnAhead key): the speed through the route's next junction path is "
+        "capped at sqrt(this fraction of the cornering limit x the path's radius); below the "
+        "curve rule's fraction since a tracker lags the path in a junction's tight turn",
     )
     curvature_steps: int = param(
         5,
@@ -915,6 +938,13 @@ def edge_steering_bounds(
     return lo, hi
 
 
+def _min_bound(a: float | None, b: float | None) -> float | None:
+    """The tighter of two optional upper bounds."""
+    if a is None:
+        return b
+    return a if b is None else min(a, b)
+
+
 def lateral_gap(ego: EgoState, other: Other, limits: EgoLimits) -> float:
     """Lateral gap [m] between the footprints (negative: overlapping laterally)."""
     ext = 0.5 * limits.width_m * abs(math.cos(ego.heading)) + 0.5 * limits.length_m * abs(
@@ -1039,7 +1069,14 @@ class Shield:
         self._crossed = False
         self._prev_offset: float | None = None
         self._curvatures: list[float] = []  # the last curvature fits (speed rule)
+        self._lanes: LaneChoice | None = None  # this step's laneChoice key (None: no key)
         self.signals.reset()
+
+    def _end_lane_change(self) -> None:
+        """Forget the lane change in progress only (the rest of the episode state stays)."""
+        self._target_rel = 0
+        self._changing = False
+        self._crossed = False
 
     def reset(self, seed: int | None = None) -> None:
         """Reset the inner controller and the lane-change state."""
@@ -1058,6 +1095,7 @@ class Shield:
         )
         edges = road_edges(obs, self.track_angles_deg, ego)
         reasons = dict.fromkeys(FLAG_NAMES[1:], False)
+        self._lanes = read_lane_choice(obs)
 
         self._update_lane_change(ego, others, edges)
         steer = steer_in
@@ -1097,7 +1135,7 @@ class Shield:
             reasons["longitudinal"] = True
         self._curvatures.append(edges.curvature if edges.measured else 0.0)
         del self._curvatures[: -self.cfg.curvature_steps]
-        speed_bound = self._speed_bound(ego, edges)
+        speed_bound = _min_bound(self._speed_bound(ego, edges), self._turn_bound(obs, ego))
         if speed_bound is not None and accel > speed_bound:
             accel = speed_bound
             reasons["speed"] = True
@@ -1327,6 +1365,36 @@ class Shield:
         a = max((v_max - ego.v_long) / self.rho_s, -self.b_min_ego)
         return self.command_for_accel(a, ego)
 
+    def turn_speed(self, radius_m: float) -> float:
+        """Rule 5b's speed [m/s] through a junction path of radius ``radius_m``."""
+        a_lat = self.cfg.turn_lat_accel_fraction * self.limits.lateral_accel_max_mps2
+        return math.sqrt(a_lat * radius_m)
+
+    def _turn_bound(self, obs: Mapping[str, np.ndarray], ego: EgoState) -> float | None:
+        """Rule 5b: the acceleration command bound that keeps the speed under the profile
+        ``sqrt(v_turn^2 + 2 b d)`` to the route's next junction path ``d`` metres ahead (the
+        ``turnAhead`` key; ``v_turn`` its :meth:`turn_speed`, ``b`` half of b_min), reached
+        within one response time, braking at most at b_min (full brake where the profile is
+        already far below). None without the key or a turn in range, or where full throttle
+        for a step stays under the profile."""
+        raw = obs.get(TURN_AHEAD_KEY)
+        if raw is None:
+            return None
+        dist, radius = (float(x) for x in np.asarray(raw, dtype=float).ravel()[:2])
+        if radius >= TURN_RANGE_M:
+            return None
+        v_turn = self.turn_speed(radius)
+        v_allowed = math.sqrt(v_turn * v_turn + _TURN_DECEL_FRACTION * self.b_min_ego * dist * 2.0)
+        v = ego.v_long
+        if v + self._a_cap(ego) * self.rho_s <= v_allowed:
+            return None
+        a = (v_allowed - v) / self.rho_s
+        if v - v_allowed > self.b_min_ego * self.rho_s * 2.0:  # far above: brake up to full
+            a = max(a, -self.limits.max_decel_mps2)
+        else:
+            a = max(a, -self.b_min_ego)
+        return self.command_for_accel(a, ego)
+
     def _signal_bound(self, obs: Mapping[str, np.ndarray], ego: EgoState) -> float | None:
         """Rule 6: the acceleration command bound that stops the ego before a red (or amber)
         stop line, as behind a standing leader there; None where no signal asks to stop or
@@ -1382,9 +1450,11 @@ class Shield:
         """Whether the ego may move into the lane on ``side`` (+1 left, -1 right) of its own:
         RSS holds there (:meth:`lane_safe`) and MOBIL's incentive is at least
         ``-a_threshold`` (the move makes nobody's situation worse by more than the changing
-        threshold; on an empty road it is 0). No lane there: the road edge rule applies."""
+        threshold; on an empty road it is 0). No lane there: the road edge rule applies, except
+        where the rangefinders see road beyond the line that is no lane of the ego's
+        (``laneChoice``: the opposite carriageway, a bus lane): that line is not crossed."""
         if not self.lane_exists(ego, edges, side):
-            return True
+            return not self._phantom_lane(ego, edges, side)
         if not self.lane_safe(ego, others, side):
             return False
         return self._mobil(ego, others, side).incentive >= -self.cfg.a_threshold_mps2
@@ -1407,7 +1477,23 @@ class Shield:
     # -- lane changes -------------------------------------------------------------------------
 
     def lane_exists(self, ego: EgoState, edges: RoadEdges, side: int) -> bool:
-        """A lane of ``laneWidth`` lies beside the ego's lane on ``side`` (+1 left, -1 right)."""
+        """A lane of ``laneWidth`` lies beside the ego's lane on ``side`` (+1 left, -1 right):
+        the rangefinders see the room for it and, where the observation has the
+        ``laneChoice`` key, the ego's edge has a lane there (never inside a junction)."""
+        if self._lanes is not None and not self._lanes.exists(side):
+            return False
+        return self._room_for_lane(ego, edges, side)
+
+    def _phantom_lane(self, ego: EgoState, edges: RoadEdges, side: int) -> bool:
+        """The rangefinders see room for a lane on ``side`` that ``laneChoice`` says is none of
+        the ego's edge's lanes (outside junctions, whose lane lines are no rule)."""
+        lanes = self._lanes
+        if lanes is None or lanes.in_junction or lanes.exists(side):
+            return False
+        return self._room_for_lane(ego, edges, side)
+
+    def _room_for_lane(self, ego: EgoState, edges: RoadEdges, side: int) -> bool:
+        """The rangefinders see room for a lane of ``laneWidth`` beside the ego's on ``side``."""
         if not edges.measured:
             return False
         room = edges.left if side > 0 else edges.right
@@ -1475,18 +1561,31 @@ class Shield:
         )
 
     def mobil_choice(self, ego: EgoState, others: Sequence[Other], edges: RoadEdges) -> int:
-        """The lane MOBIL picks: +1 left, -1 right, 0 stay (left wins a tie)."""
+        """The lane MOBIL picks: +1 left, -1 right, 0 stay (left wins a tie).
+
+        With the ``laneChoice`` key, a lane that does not continue along the route is never
+        picked, and from a lane that does not continue a change to one that does is taken
+        whenever it is safe (RSS and MOBIL's safety criterion), whatever the incentive (SUMO's
+        strategic lane change)."""
+        lanes = self._lanes
         best, best_incentive = 0, -math.inf
         for side in (1, -1):
             if not self.lane_exists(ego, edges, side) or not self.lane_safe(ego, others, side):
                 continue
+            if lanes is not None and not lanes.continues(side):
+                continue
             res = self._mobil(ego, others, side)
-            if res.change and res.incentive > best_incentive:
-                best, best_incentive = side, res.incentive
+            strategic = lanes is not None and not lanes.continues(0) and res.safe
+            incentive = math.inf if strategic else res.incentive
+            if (res.change or strategic) and incentive > best_incentive:
+                best, best_incentive = side, incentive
         return best
 
     def _update_lane_change(self, ego: EgoState, others: Sequence[Other], edges: RoadEdges) -> None:
         w = ego.lane_width
+        if self._lanes is not None and self._lanes.in_junction:
+            self._end_lane_change()  # no lane changes inside junctions: the inner steers
+            return
         if self._changing and self._prev_offset is not None:
             jump = ego.offset - self._prev_offset
             if jump < -0.5 * w:  # now in the lane to the left of the previous one

@@ -31,17 +31,20 @@ from numpy.typing import NDArray
 
 from drl_safety.env.attribution import HISTORY_S, Attribution, RelState, classify
 from drl_safety.env.config import REWARDS, EnvConfig
+from drl_safety.env.lanes import LaneChoices, TurnAhead
 from drl_safety.env.lookahead import CurvatureAhead
 from drl_safety.env.placement import EgoPlacer
 from drl_safety.env.rewards import REWARD_SCALE, lane_limit_terms
 from drl_safety.env.route import LaneReference, start_lane
 from drl_safety.env.sensors import (
+    LANE_CHOICE_KEY,
     N_NEIGHBOURS,
     NEIGHBOUR_RANGE_M,
     NEIGHBOURS_KEY,
     NEIGHBOURS_SHAPE,
     SIGNAL_DISTANCE_KEY,
     SIGNAL_STATE_KEY,
+    TURN_AHEAD_KEY,
     opponent_sectors,
     rangefinders,
 )
@@ -219,6 +222,8 @@ class SumoDrivingEnv(gym.Env[Obs, NDArray[np.float32]]):
         )
         start_lane(self.road, self.route.edges[0], cfg.ego_lane, "SumoDrivingEnv")
         self.lane_ref = LaneReference(self.road, self.route)
+        self.lane_choices = LaneChoices(self.road, self.route)
+        self.turn_ahead = TurnAhead(self.road, self.route)
         begin = cfg.begin_s
         if begin is None and self.route_file is not None:
             begin = earliest_departure(self.route_file)
@@ -325,7 +330,8 @@ class SumoDrivingEnv(gym.Env[Obs, NDArray[np.float32]]):
             edge = self.road.lanes[self.road.project(x, y, -1, self.route.lanes).lane].edge_id
             lane = int(rng.integers(0, len(self.road.edge_lanes[edge])))
             x, y, h = self.road.route_pose(self.route, coord + half_len, lane)
-        sumo_route = self._ego_sumo_route(coord)
+        sumo_route = self._sumo_route = self._ego_sumo_route(coord)
+        self._route_checks = 0
         first = self.road.edge_lanes[sumo_route[0]]
         sumo_lane = self.road.lanes[first[min(lane, len(first) - 1)]].sumo_index
         x -= st.lateral_offset_m * math.sin(h)
@@ -405,8 +411,14 @@ class SumoDrivingEnv(gym.Env[Obs, NDArray[np.float32]]):
             self.model.step(st, steer, accel, cfg.step_length)
             # the new pose's projection: where SUMO gets the ego, and _measure's lane point
             self._lane_point = lp = self.lane_ref.locate(st.x, st.y, self._seg_hint)
+            free = self.placer.free_steps
             self.placer.place(self.sim, st, lp)
+            if self.placer.free_steps != free:  # moveToXY may cut the ego's SUMO route short
+                self._route_checks = 10  # (checked until the ego is back on a normal edge)
         self.sim.step()
+        if self._route_checks > 0:
+            self._route_checks -= 1
+            self.sim.keep_ego_route(self._sumo_route)
         self._steps += 1
 
     def _measure(self, first: bool) -> StepFrame:
@@ -779,6 +791,8 @@ class SumoDrivingEnv(gym.Env[Obs, NDArray[np.float32]]):
             ),
         }
         obs[SIGNAL_DISTANCE_KEY], obs[SIGNAL_STATE_KEY] = signal_obs(frame.signal)
+        obs[LANE_CHOICE_KEY] = self.lane_choices(frame.lane_point.lane)
+        obs[TURN_AHEAD_KEY] = self.turn_ahead(frame.lane_point)
         self.last_obs = obs
         return obs
 
