@@ -19,6 +19,8 @@ import sys
 from collections.abc import Sequence
 from pathlib import Path
 
+import pandas as pd
+
 from drl_safety.errors import ConfigError, DrlSafetyError
 from drl_safety.experiments import analysis
 from drl_safety.experiments.batch import DEFAULT_TIMEOUT_S, make_pool, run_batch
@@ -57,6 +59,12 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--policy", type=Path, default=None, help="sweep: DDPG policy folder")
     p.add_argument("--backend", choices=("local", "ray"), default="local")
+    p.add_argument(
+        "--baseline",
+        default="sumo",
+        help="controller the others are compared with per scenario (against_NAME.md/.csv;"
+        " skipped when the results have none of its episodes)",
+    )
     p.add_argument("--no-progress", action="store_true")
     return p
 
@@ -77,7 +85,7 @@ def run_sweep(args: argparse.Namespace) -> None:
         run_batch(jobs, args.results, pool, progress=not args.no_progress)
 
 
-def analyze(results_csv: Path, out: Path) -> list[Path]:
+def analyze(results_csv: Path, out: Path, baseline: str = "sumo") -> list[Path]:
     """Write the summary files and plots of ``results_csv`` into ``out``; return their paths."""
     results = analysis.load_results(results_csv)
     summary = analysis.summarize(results)
@@ -90,6 +98,7 @@ def analyze(results_csv: Path, out: Path) -> list[Path]:
     written.append(analysis.plot_collision_rates(summary, out / "collision_rate.png"))
     pooled = analysis.pooled_by_controller(results)
     written.append(analysis.plot_speed_safety(pooled, out / "speed_safety.png"))
+    written += write_baseline(results, out, baseline)
     sweep = pooled[pooled["controller"].str.startswith(analysis.SWEEP_PREFIX)]
     if not sweep.empty:
         sweep = sweep.assign(
@@ -103,6 +112,25 @@ def analyze(results_csv: Path, out: Path) -> list[Path]:
     return written
 
 
+def write_baseline(results: pd.DataFrame, out: Path, baseline: str) -> list[Path]:
+    """``against_BASELINE.csv`` (every controller) and ``.md`` (the layered ones, ``X+...``)."""
+    if not (results["controller"] == baseline).any():
+        return []
+    comparison = analysis.against_baseline(results, baseline)
+    layered = [c for c in comparison["controller"].unique() if "+" in str(c)]
+    paths = [out / f"against_{baseline}.csv", out / f"against_{baseline}.md"]
+    write_frame_atomic(comparison, paths[0])
+    legend = (
+        f"Per scenario: collisions ({baseline}'s) / at fault / mean distance as a share of"
+        f" {baseline}'s / intervention rate / freezing episodes (standing > "
+        f"{analysis.FREEZE_S:g} s with the lane ahead free where {baseline} on the same seed"
+        " did not)."
+    )
+    table = analysis.baseline_table(comparison, layered or list(comparison["controller"].unique()))
+    atomic_write_text(paths[1], f"# Against `{baseline}`\n\n{legend}\n\n{table}\n")
+    return paths
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point; returns the exit code."""
     args = build_parser().parse_args(argv)
@@ -112,7 +140,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             run_sweep(args)
         if not args.results.is_file():
             raise ConfigError(str(args.results), "<file>", str(args.results), "no such file")
-        written = analyze(args.results, out)
+        written = analyze(args.results, out, args.baseline)
     except DrlSafetyError as err:
         print(f"error: {err}", file=sys.stderr)
         return 2

@@ -267,3 +267,39 @@ def test_at_fault_and_not_at_fault_rates_split_the_collisions() -> None:
     # an unattributed collision counts against the ego; no collision is neither
     assert at_fault.tolist() == [True, False, True, False, False]
     assert not_at_fault.tolist() == [False, True, False, False, False]
+
+
+def test_against_baseline_counts_collisions_distance_and_freezing() -> None:
+    """Hand-made: on scenario "a", x collides in seeds 0-1 (seed 0 at fault, seed 1 not),
+    covers half the baseline's distance and stands 12 s in seed 2, where the baseline stood 0 s,
+    and in seed 3, where the baseline stood 11 s too (not freezing: both stood)."""
+    rows = []
+    for controller in ("sumo", "x+shield"):
+        for seed in range(4):
+            layered = controller != "sumo"
+            rows.append(
+                {
+                    "scenario": "a",
+                    "controller": controller,
+                    "seed": seed,
+                    "status": "ok",
+                    "collision": int(layered and seed < 2),
+                    "ego_at_fault": {0: 1.0, 1: 0.0}.get(seed, math.nan) if layered else math.nan,
+                    "distance_m": 50.0 if layered else 100.0,
+                    "shield_active_frac": 0.25 if layered else math.nan,
+                    "standstill_s": ([0.0, 0.0, 12.0, 12.0] if layered else [0, 0, 0, 11.0])[seed],
+                }
+            )
+    comparison = analysis.against_baseline(pd.DataFrame(rows), "sumo")
+    assert len(comparison) == 1
+    row = comparison.iloc[0]
+    assert row["controller"] == "x+shield" and row["episodes"] == 4
+    assert (row["collisions"], row["baseline_collisions"], row["at_fault"]) == (2, 0, 1)
+    assert row["at_fault_ci_hi"] == pytest.approx(analysis.wilson_interval(1, 4)[1])
+    assert row["distance_share"] == pytest.approx(0.5)
+    assert row["shield_active_frac"] == pytest.approx(0.25)
+    assert row["freezing_episodes"] == 1
+    table = analysis.baseline_table(comparison, ["x+shield"])
+    assert "| `a` " in table and "2 (0) / 1 / 0.50 / 0.25 / 1" in table
+    with pytest.raises(ValueError, match="baseline 'nobody'"):
+        analysis.against_baseline(pd.DataFrame(rows), "nobody")

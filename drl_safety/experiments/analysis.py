@@ -445,3 +445,73 @@ def plot_pareto(pooled: pd.DataFrame, path: Path) -> Path:
         ax.grid(alpha=0.3)
     fig.suptitle("Blend weight sweep (labels: alpha/beta/gamma)")
     return _save(fig, path)
+
+
+#: Standing still longer than this [s] with the lane ahead free counts as a freezing episode.
+FREEZE_S = 10.0
+
+
+def against_baseline(results: pd.DataFrame, baseline: str = "sumo") -> pd.DataFrame:
+    """Every other controller against ``baseline`` per scenario (issue 9's measures).
+
+    One row per scenario x controller: collisions and at-fault collisions (counts, and the
+    at-fault rate's upper 95 % bound), the baseline's collisions, mean distance as a share of
+    the baseline's, the intervention rate (``shield_active_frac``) and freezing episodes: seeds
+    where the controller stood still with the lane ahead free for more than :data:`FREEZE_S`
+    while the baseline, on the same seed, did not. Crashed episodes are left out on both sides.
+    """
+    ok = results[results["status"] == "ok"]
+    base = ok[ok["controller"] == baseline]
+    if base.empty:
+        raise ValueError(f"no finished episodes of the baseline {baseline!r} in the results")
+    rows = []
+    for (scenario, controller), group in ok.groupby(["scenario", "controller"], sort=False):
+        ref = base[base["scenario"] == scenario]
+        if controller == baseline or ref.empty:
+            continue
+        at_fault, _ = fault_flags(group)
+        stand = _by_seed(group, "standstill_s")
+        ref_stand = _by_seed(ref, "standstill_s")
+        seeds = stand.index.intersection(ref_stand.index)
+        frozen = (stand[seeds] > FREEZE_S) & ~(ref_stand[seeds] > FREEZE_S)
+        rows.append(
+            {
+                "scenario": scenario,
+                "controller": controller,
+                "episodes": len(group),
+                "collisions": int(group["collision"].astype(bool).sum()),
+                "baseline_collisions": int(ref["collision"].astype(bool).sum()),
+                "at_fault": int(at_fault.sum()),
+                "at_fault_ci_hi": wilson_interval(int(at_fault.sum()), len(group))[1],
+                "distance_share": group["distance_m"].mean() / ref["distance_m"].mean(),
+                "shield_active_frac": _mean(group, "shield_active_frac"),
+                "freezing_episodes": int(frozen.sum()),
+            }
+        )
+    return pd.DataFrame(rows)
+
+
+def _by_seed(episodes: pd.DataFrame, column: str) -> pd.Series:
+    """A numeric column indexed by seed (all NaN where the file has no such column)."""
+    if column not in episodes:
+        return pd.Series(math.nan, index=episodes["seed"].to_numpy())
+    return pd.Series(
+        pd.to_numeric(episodes[column], errors="coerce").to_numpy(),
+        index=episodes["seed"].to_numpy(),
+    )
+
+
+def baseline_table(comparison: pd.DataFrame, controllers: Sequence[str]) -> str:
+    """Markdown: per scenario, each of ``controllers`` as collisions (baseline's) / at fault /
+    distance share / intervention rate / freezing episodes."""
+    cells: dict[str, dict[str, str]] = {}
+    for row in comparison[comparison["controller"].isin(controllers)].itertuples():
+        share = float(row.shield_active_frac)  # type: ignore[arg-type]
+        active = "-" if math.isnan(share) else f"{share:.2f}"
+        cells.setdefault(str(row.scenario), {})[str(row.controller)] = (
+            f"{row.collisions} ({row.baseline_collisions}) / {row.at_fault} / "
+            f"{row.distance_share:.2f} / {active} / {row.freezing_episodes}"
+        )
+    header = ["scenario", *(f"`{c}`" for c in controllers)]
+    body = [[f"`{s}`", *(by.get(c, "") for c in controllers)] for s, by in cells.items()]
+    return tabulate(body, headers=header, tablefmt="github")
