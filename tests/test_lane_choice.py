@@ -23,6 +23,7 @@ from drl_safety.env.sensors import LANE_CHOICE_FIELDS, LANE_CHOICE_KEY, OBS_LAYO
 from drl_safety.experiments.runner import make_env_for, run_episode
 from drl_safety.experiments.scenario import load_scenario
 from drl_safety.world.road import Road
+from drl_safety.world.road_networks import resolve_net
 from drl_safety.world.traffic import TrafficSpec
 
 
@@ -183,3 +184,18 @@ def test_the_grid_queue_behind_a_red_stays_on_its_carriageway(
     assert record["termination"] not in ("off_road", "backwards"), record
     assert record["ego_at_fault"] != 1, record
     assert record["red_light_entries"] == 0
+
+
+def test_an_acceleration_lane_does_not_continue() -> None:
+    """On the built-in highway the on-ramp's acceleration lane hm_0 enters h3_0 by a minor
+    link, as hm_1 does by a major one: a lane drop. It is not one of the lanes that continue
+    onto h3 (so the shield's lane choice never targets it, and a tracker in it hands over to
+    hm_1 before its end), while hm_1..hm_3 are."""
+    road = Road(resolve_net("highway"))
+    route = road.make_route(["h1", "h2", "hm", "h3", "h4"])
+    ids = {road.lanes[k].lane_id for k in route.connecting["hm"]}
+    assert ids == {"hm_1", "hm_2", "hm_3"}
+    choice = LaneChoices(road, route)(road.lane_index["hm_1"])
+    fields = dict(zip(LANE_CHOICE_FIELDS, choice, strict=True))
+    assert fields["lanesRight"] == 1 and fields["rightContinues"] == 0
+    assert fields["hereContinues"] == 1 and fields["leftContinues"] == 1

@@ -638,8 +638,19 @@ class Road:
         return out
 
     def _connecting_lanes(self, a: str, b: str) -> tuple[int, ...]:
-        """Road lane indices of edge ``a``'s lanes that have a connection to edge ``b``."""
-        ids = {c.getFromLane().getID() for c in self._connections(a, b)}
+        """Road lane indices of edge ``a``'s lanes that continue onto edge ``b``: they have a
+        connection to it, other than a lane drop (a minor link into a lane of ``b`` that a
+        major link from another lane of ``a`` also enters: an on-ramp's acceleration lane,
+        which ends, as SUMO's strategic lane change knows)."""
+        conns = self._connections(a, b)
+        major = {c.getToLane().getID() for c in conns if c.getState() == "M"}
+        ids = {
+            c.getFromLane().getID()
+            for c in conns
+            if c.getState() != "m" or c.getToLane().getID() not in major
+        }
+        if not ids:  # only minor links (e.g. a priority junction): every one of them continues
+            ids = {c.getFromLane().getID() for c in conns}
         return tuple(k for k in self.edge_lanes[a] if self.lanes[k].lane_id in ids)
 
     def _via_length(self, chains: list[list[str]]) -> float:
