@@ -113,11 +113,12 @@ def analyze(results_csv: Path, out: Path, baseline: str = "sumo") -> list[Path]:
 
 
 def write_baseline(results: pd.DataFrame, out: Path, baseline: str) -> list[Path]:
-    """``against_BASELINE.csv`` (every controller) and ``.md`` (the layered ones, ``X+...``)."""
+    """``against_BASELINE.csv`` (every controller) and ``.md`` (the safety layers)."""
     if not (results["controller"] == baseline).any():
         return []
     comparison = analysis.against_baseline(results, baseline)
-    layered = [c for c in comparison["controller"].unique() if "+" in str(c)]
+    # the safety layers: the controllers whose intervention rate is measured
+    layered = list(comparison.dropna(subset=["shield_active_frac"])["controller"].unique())
     paths = [out / f"against_{baseline}.csv", out / f"against_{baseline}.md"]
     write_frame_atomic(comparison, paths[0])
     legend = (

@@ -513,5 +513,5 @@ def baseline_table(comparison: pd.DataFrame, controllers: Sequence[str]) -> str:
             f"{row.distance_share:.2f} / {active} / {row.freezing_episodes}"
         )
     header = ["scenario", *(f"`{c}`" for c in controllers)]
-    body = [[f"`{s}`", *(by.get(c, "") for c in controllers)] for s, by in cells.items()]
+    body = [[f"`{s}`", *(by.get(c, "") for c in controllers)] for s, by in sorted(cells.items())]
     return tabulate(body, headers=header, tablefmt="github")
