@@ -224,6 +224,7 @@ class SumoDrivingEnv(gym.Env[Obs, NDArray[np.float32]]):
         self.lane_ref = LaneReference(self.road, self.route)
         self.lane_choices = LaneChoices(self.road, self.route)
         self.turn_ahead = TurnAhead(self.road, self.route)
+        self.curvature_ahead = CurvatureAhead(self.road, self.route)  # profiles built on use
         begin = cfg.begin_s
         if begin is None and self.route_file is not None:
             begin = earliest_departure(self.route_file)
@@ -783,7 +784,9 @@ class SumoDrivingEnv(gym.Env[Obs, NDArray[np.float32]]):
             "laneWidth": buf[k + 47 : k + 48],
             "speedLimit": buf[k + 48 : k + 49],
             "sumoSafeSpeed": buf[k + 49 : k + 50],
-            "curvatureAhead": self._curvature_ahead(frame).astype(np.float32),
+            "curvatureAhead": self.curvature_ahead.at(self._coord or 0.0, lane.index).astype(
+                np.float32
+            ),
             NEIGHBOURS_KEY: (
                 frame.neighbours_obs
                 if frame.neighbours_obs is not None
@@ -795,13 +798,6 @@ class SumoDrivingEnv(gym.Env[Obs, NDArray[np.float32]]):
         obs[TURN_AHEAD_KEY] = self.turn_ahead(frame.lane_point)
         self.last_obs = obs
         return obs
-
-    def _curvature_ahead(self, frame: StepFrame) -> NDArray[np.float64]:
-        """The route lane's curvature ahead of the car (env.lookahead), profiles built once."""
-        ahead = getattr(self, "_lookahead", None)
-        if ahead is None or ahead.route is not self.route:
-            ahead = self._lookahead = CurvatureAhead(self.road, self.route)
-        return ahead.at(self._coord or 0.0, frame.lane.index)
 
     def _reward(self, frame: StepFrame) -> tuple[float, dict[str, float]]:
         """The step's reward (0 at a reset) and its named terms."""
