@@ -28,6 +28,7 @@ from drl_safety.experiments.training import (
     parse_options,
 )
 from drl_safety.world.road import Road
+from drl_safety.world.vehicle import VehicleParams, lateral_accel_limit
 
 S = 3.6 / 150.0  # the paper's reward scale per m/s
 LANE_KEYS = (*DDPG_KEYS, "laneOffset", "laneHeadingError", "laneWidth", "speedLimit")
@@ -52,8 +53,8 @@ validation_max_steps = 60
 def test_presets_paper_is_the_papers_33_and_lane_adds_lane_inputs() -> None:
     assert preset_keys("paper") == DDPG_KEYS
     assert flat_size(preset_keys("paper")) == 33
-    assert preset_keys("lane") == (*LANE_KEYS, "curvatureAhead")
-    assert flat_size(preset_keys("lane")) == 33 + 4 + len(CURVATURE_AHEAD_M)
+    assert preset_keys("lane") == (*LANE_KEYS, "curvatureAhead", "speedRatio", "latAccelAhead")
+    assert flat_size(preset_keys("lane")) == 33 + 4 + 2 * len(CURVATURE_AHEAD_M) + 1
     with pytest.raises(ConfigError, match="nope") as err:
         preset_keys("nope")
     assert err.value.key_path == "obs_preset"
@@ -108,6 +109,10 @@ def test_env_observes_curvature_and_reports_lane_limit_terms(env_factory) -> Non
     obs, _ = env.reset(seed=0)
     assert obs["curvatureAhead"].shape == (len(CURVATURE_AHEAD_M),)
     assert obs["curvatureAhead"] == pytest.approx(np.full(5, 1 / 98.4), rel=0.1)
+    # the ratios a driver judges by: 12 m/s on the 50 km/h circle of radius 98.4 m
+    grip = lateral_accel_limit(VehicleParams())
+    assert obs["speedRatio"] == pytest.approx([12.0 / 13.89], rel=1e-3)
+    assert obs["latAccelAhead"] == pytest.approx(np.full(5, 12.0**2 / 98.4 / grip), rel=0.1)
     _, reward, *_, info = env.step([0.1, 0.5])
     terms = info["reward_terms"]
     assert set(terms) == {"progress", "speeding", "lane_offset", "heading", "lateral_accel"}

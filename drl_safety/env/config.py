@@ -16,6 +16,7 @@ from pathlib import Path
 from typing import Any, Literal
 
 from drl_safety.config import Config, param
+from drl_safety.env.rewards import LANE_OFFSET_WEIGHT, LATERAL_FREE, LATERAL_WEIGHT, SPEEDING_WEIGHT
 from drl_safety.env.sensors import SensorConfig
 from drl_safety.errors import ConfigError
 from drl_safety.world.events import Event
@@ -84,6 +85,18 @@ class EnvConfig(Config):
     step_length: float = param(0.1, unit="s", ge=0.005, le=1.0, help="simulation step")
     max_steps: int = param(3000, gt=0, help="steps before truncation (time_limit)")
     reward: Reward = param("paper", help="reward: " + ", ".join(REWARDS))
+    reward_speeding_weight: float = param(
+        SPEEDING_WEIGHT, ge=0.0, help="lane_limit: cost per m/s above the limit (progress: 1)"
+    )
+    reward_lane_offset_weight: float = param(
+        LANE_OFFSET_WEIGHT, unit="1/m", ge=0.0, help="lane_limit: offset cost per m, x the pay"
+    )
+    reward_lateral_weight: float = param(
+        LATERAL_WEIGHT, ge=0.0, help="lane_limit: cost per grip share above the free share"
+    )
+    reward_lateral_free: float = param(
+        LATERAL_FREE, ge=0.0, le=1.0, help="lane_limit: share of the grip used without cost"
+    )
     sensor_preset: str = param("gym_torcs", help="rangefinder fan: gym_torcs or scr")
     track_angles_deg: tuple[float, ...] | None = param(
         None, unit="deg", help="19 rangefinder angles, overriding the preset"

@@ -171,6 +171,7 @@ class SumoDrivingEnv(gym.Env[Obs, NDArray[np.float32]]):
         self.start = EgoStart.from_config(cfg)
         self.render_mode = cfg.render_mode
         self.params = cfg.vehicle or VehicleParams()
+        self._grip = lateral_accel_limit(self.params)  # steady cornering limit [m/s^2]
         self.model = VehicleModel(self.params)
         self.observation_space = observation_space(  # type: ignore[assignment]
             len(self.sensor_cfg.track_angles)
@@ -769,6 +770,7 @@ class SumoDrivingEnv(gym.Env[Obs, NDArray[np.float32]]):
             lane.speed,
             frame.safe_speed,
         )
+        curvature = self.curvature_ahead.at(self._coord or 0.0, lane.index).astype(np.float32)
         obs = {
             "angle": buf[k + 40 : k + 41],
             "trackPos": buf[k + 41 : k + 42],
@@ -784,7 +786,9 @@ class SumoDrivingEnv(gym.Env[Obs, NDArray[np.float32]]):
             "laneWidth": buf[k + 47 : k + 48],
             "speedLimit": buf[k + 48 : k + 49],
             "sumoSafeSpeed": buf[k + 49 : k + 50],
-            "curvatureAhead": self.curvature_ahead.at(self._coord or 0.0, lane.index).astype(
+            "curvatureAhead": curvature,
+            "speedRatio": np.array([st.vx / lane.speed if lane.speed > 0.0 else 0.0], np.float32),
+            "latAccelAhead": (curvature * np.float32(st.vx * st.vx / self._grip)).astype(
                 np.float32
             ),
             NEIGHBOURS_KEY: (
@@ -816,6 +820,7 @@ class SumoDrivingEnv(gym.Env[Obs, NDArray[np.float32]]):
         assert self.state is not None
         vx, angle = self.state.vx, frame.lane_err
         if name == "lane_limit":
+            cfg = self.config
             return lane_limit_terms(
                 frame.v_axis,
                 frame.lane.speed,
@@ -823,7 +828,11 @@ class SumoDrivingEnv(gym.Env[Obs, NDArray[np.float32]]):
                 vx,
                 angle,
                 self.state.ay,
-                lateral_accel_limit(self.params),
+                self._grip,
+                speeding_weight=cfg.reward_speeding_weight,
+                lane_offset_weight=cfg.reward_lane_offset_weight,
+                lateral_weight=cfg.reward_lateral_weight,
+                lateral_free=cfg.reward_lateral_free,
             )
         if name in ("gym_torcs", "gym_torcs_limit"):
             along = vx * math.cos(angle)

@@ -14,6 +14,8 @@ lane's limit:
 - ``lateral_accel``  ``-LATERAL_WEIGHT * max(|a_y| / grip - LATERAL_FREE, 0) * v_lim``: lateral
   acceleration above 80 % of the car's steady cornering grip (the goal's ceiling is 90 %).
 
+The four weights are the env's ``reward_speeding_weight``, ``reward_lane_offset_weight``,
+``reward_lateral_weight`` and ``reward_lateral_free`` keys (defaults: the constants below).
 The weights scale with the limit so that the same offset or grip use costs the same share of the
 pay on a 50 km/h and a 130 km/h road.
 """
@@ -37,22 +39,35 @@ def lane_limit_terms(
     heading_error: float,
     lat_accel: float,
     grip: float,
+    *,
+    speeding_weight: float = SPEEDING_WEIGHT,
+    lane_offset_weight: float = LANE_OFFSET_WEIGHT,
+    lateral_weight: float = LATERAL_WEIGHT,
+    lateral_free: float = LATERAL_FREE,
 ) -> dict[str, float]:
     """The ``lane_limit`` reward's named terms (their sum is the step's reward).
 
     ``v_axis`` speed along the lane [m/s], ``v_limit`` its limit [m/s], ``lane_offset_m`` from
     the lane centreline [m], ``vx`` speed along the car [m/s], ``heading_error`` lane heading
-    minus car heading [rad], ``lat_accel`` [m/s^2], ``grip`` the car's lateral limit [m/s^2].
+    minus car heading [rad], ``lat_accel`` [m/s^2], ``grip`` the car's lateral limit [m/s^2];
+    the weights default to the module's constants (the env's ``reward_*`` keys set them).
     """
     pay = v_limit * REWARD_SCALE
     grip_share = abs(lat_accel) / grip if grip > 0.0 else 0.0
     return {
         "progress": min(v_axis, v_limit) * REWARD_SCALE,
-        "speeding": -SPEEDING_WEIGHT * max(v_axis - v_limit, 0.0) * REWARD_SCALE,
-        "lane_offset": -LANE_OFFSET_WEIGHT * abs(lane_offset_m) * pay,
+        "speeding": -speeding_weight * max(v_axis - v_limit, 0.0) * REWARD_SCALE,
+        "lane_offset": -lane_offset_weight * abs(lane_offset_m) * pay,
         "heading": -abs(vx * math.sin(heading_error)) * REWARD_SCALE,
-        "lateral_accel": -LATERAL_WEIGHT * max(grip_share - LATERAL_FREE, 0.0) * pay,
+        "lateral_accel": -lateral_weight * max(grip_share - lateral_free, 0.0) * pay,
     }
 
 
-__all__ = ["REWARD_SCALE", "lane_limit_terms"]
+__all__ = [
+    "LANE_OFFSET_WEIGHT",
+    "LATERAL_FREE",
+    "LATERAL_WEIGHT",
+    "REWARD_SCALE",
+    "SPEEDING_WEIGHT",
+    "lane_limit_terms",
+]

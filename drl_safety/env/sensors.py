@@ -111,6 +111,10 @@ OBS_LAYOUT: dict[str, tuple[int, float, float, float]] = {
     "sumoSafeSpeed": (1, 0.0, np.inf, 50.0),
     # curvature [1/m] of the route lane at 0, 25, 50, 100, 150 m ahead (env.lookahead)
     "curvatureAhead": (5, -np.inf, np.inf, 0.02),
+    # speedX over the lane's limit (1.0: at the limit) and the lateral acceleration
+    # speedX^2 * curvatureAhead would need, over the car's steady grip (signed, left +)
+    "speedRatio": (1, -np.inf, np.inf, 1.0),
+    "latAccelAhead": (5, -np.inf, np.inf, 1.0),
     NEIGHBOURS_KEY: (N_NEIGHBOURS * len(NEIGHBOUR_COLUMNS), -np.inf, np.inf, SENSOR_RANGE_M),
     SIGNAL_DISTANCE_KEY: (1, 0.0, SIGNAL_RANGE_M, SIGNAL_RANGE_M),
     SIGNAL_STATE_KEY: (len(SIGNAL_STATES), 0.0, 1.0, 1.0),
@@ -249,7 +253,15 @@ def mirror_map(
             (tuple(fan), focus_deg),
             "mirroring needs a fan symmetric about the heading and focus 0",
         )
-    flip = {"speedY", "trackPos", "angle", "laneOffset", "laneHeadingError", "curvatureAhead"}
+    flip = {
+        "speedY",
+        "trackPos",
+        "angle",
+        "laneOffset",
+        "laneHeadingError",
+        "curvatureAhead",
+        "latAccelAhead",
+    }
     perm: list[int] = []
     sign: list[float] = []
     start = 0
