@@ -185,3 +185,46 @@ at_s = 1.0
         assert record["ego_at_fault"] == 0, record
     assert record["off_road"] == 0
     assert shield.intervened is not None
+
+
+@pytest.mark.parametrize(
+    ("car_speed", "keep_right", "passes"),
+    [(22.0, True, False), (22.0, False, True), (14.0, True, True)],
+)
+def test_no_overtaking_on_the_right_above_60_kmh(
+    tmp_path: Path, car_speed: float, keep_right: bool, passes: bool
+) -> None:
+    """Rule 7: full throttle from 25 m/s behind a slower car in the lane to the left. Above
+    60 km/h the shield follows it instead of passing (SUMO's lcOvertakeRight 0); with the
+    rule off, or with the car below 60 km/h (SUMO's congested exception), the ego passes."""
+    sc = _scenario(
+        tmp_path,
+        f"""net = "straight_3lane"
+ego_route = ["s0"]
+duration_s = 12.0
+[ego]
+lane = 1
+speed_mps = 25.0
+start_pos_m = 20.0
+[[events]]
+type = "slow_vehicle"
+ahead_m = 20.0
+speed_mps = {car_speed}
+lane = 2
+""",
+        "keep_right",
+    )
+    cfg = ShieldConfig(lane_changes=False, keep_right=keep_right)
+    record, trace, _ = _run(sc, 0.0, 1.0, cfg)
+    assert record["collision"] == 0, record
+    # the car's front started 20 m + one car length ahead of the ego's and gains car_speed t;
+    # the ego's front gains its displacement along the straight road
+    moved = (
+        (trace["x_m"] - trace["x_m"].iloc[0]) ** 2 + (trace["y_m"] - trace["y_m"].iloc[0]) ** 2
+    ) ** 0.5
+    lead = 20.0 + L_CAR + car_speed * (trace["t_s"] - trace["t_s"].iloc[0])
+    ahead_of_it = bool((moved > lead).any())
+    assert ahead_of_it == passes
+    if not passes:
+        assert trace["flags_1"].max() == 1.0
+        assert trace["speed_mps"].iloc[-20:].mean() == pytest.approx(car_speed, abs=1.5)

@@ -87,6 +87,12 @@ action for exactly one step, with no delay and no brake lag (``world/vehicle.py`
    any incentive: SUMO's strategic change). A lane line with road beyond it that is no lane
    of the ego's edge (the opposite carriageway) is not crossed (rule 2b).
 
+7. **No overtaking on the right** (``keep_right``, on by default; :meth:`Shield.
+   _keep_right_bound`): above 60 km/h a slower car in the lane to the left whose front is
+   ahead of the ego's is followed like a leader (comfortable braking on both sides, at most
+   ``b_min``), as SUMO's LC2013 makes its own drivers do (``lcOvertakeRight`` 0; the law in
+   most of Europe); flag ``longitudinal``.
+
 6. **Traffic lights** (:mod:`drl_safety.controllers.signals`, from the ``signalDistance`` and
    ``signalState`` keys): on red, and on amber where the ego can stop braking at most the
    comfortable ``signal_decel_mps2`` (default: ``b_min`` of the ego, half its full brake, SUMO's
@@ -549,6 +555,26 @@ class ShieldConfig(Config):
         False,
         help="rule 5: also cap the speed at the lane's speedLimit (a legal limit, not a safety "
         "one; off by default: it overrides a learner that drives above the limit at most steps)",
+    )
+    keep_right: bool = param(
+        True,
+        help="rule 7: no overtaking on the right above overtake_right_below_mps (StVO 5(1); "
+        "SUMO's LC2013 default lcOvertakeRight=0): a slower car in the lane to the left is "
+        "followed like a leader, comfortably",
+    )
+    overtake_right_below_mps: float = param(
+        60.0 / 3.6,
+        ge=0.0,
+        unit="m/s",
+        help="rule 7: below this speed passing on the right is allowed (SUMO's 'congested', "
+        "60 km/h)",
+    )
+    keep_right_drop_back_mps: float = param(
+        10.0 / 3.6,
+        ge=0.0,
+        unit="m/s",
+        help="rule 7: alongside a slower car on the left the ego drops back to its speed "
+        "less this (SUMO's HELP_OVERTAKE, 10 km/h)",
     )
     signal_decel_mps2: float | None = param(
         None,
@@ -1139,6 +1165,10 @@ class Shield:
         if speed_bound is not None and accel > speed_bound:
             accel = speed_bound
             reasons["speed"] = True
+        keep_right = self._keep_right_bound(ego, others)
+        if keep_right is not None and accel > keep_right:
+            accel = keep_right
+            reasons["longitudinal"] = True
         signal_bound = self._signal_bound(obs, ego)
         if signal_bound is not None and accel > signal_bound:
             accel = signal_bound
@@ -1408,6 +1438,50 @@ class Shield:
             max(stop_m, 0.0), ego.v_long, 0.0, self.rho_s, a_cap, decel, decel
         )
         return None if a >= a_cap else self.command_for_accel(a, ego)
+
+    def _keep_right_bound(self, ego: EgoState, others: Sequence[Other]) -> float | None:
+        """Rule 7: the acceleration command bound that keeps the ego from passing a slower car
+        in the lane to its left (None: no such car, the rule is off, or the ego is below
+        ``overtake_right_below_mps``).
+
+        As SUMO's LC2013 does for its own drivers (``lcOvertakeRight`` 0): the nearest such car
+        whose front is ahead of the ego's is followed like a leader, with both cars' braking
+        the ego's comfortable ``b_min`` and the ego braking at most that; one alongside (gaps
+        overlapping) makes the ego drop back at ``b_min`` to ``keep_right_drop_back_mps``
+        below its speed. The rule never takes the ego below ``overtake_right_below_mps``.
+        Besides the law, it keeps the ego out of the blind spot of a car that may move right:
+        on the stress suite's cut-ins from the left, the shielded learners that passed on the
+        right were side-swiped where SUMO's driver, holding back, was not.
+        """
+        cfg = self.cfg
+        v_free = cfg.overtake_right_below_mps
+        if not cfg.keep_right or ego.v_long <= v_free:
+            return None
+        w = ego.lane_width
+        half_ego = 0.5 * self.limits.length_m
+        lead: Other | None = None
+        for o in others:
+            if math.floor(o.d / w + 0.5) != 1 or o.s + 0.5 * o.length <= half_ego:
+                continue  # not in the lane to the left, or its front is not ahead
+            if o.v_long >= ego.v_long:
+                continue  # not being passed
+            if lead is None or o.s < lead.s:
+                lead = o
+        if lead is None:
+            return None
+        b = self.b_min_ego
+        gap = bumper_gap(lead, self.limits) if lead.s > 0.0 else -1.0
+        if gap <= 0.0:
+            a = -b if ego.v_long > lead.v_long - cfg.keep_right_drop_back_mps else math.inf
+        else:
+            a = max(
+                rss.acceleration_bound(
+                    gap, ego.v_long, lead.v_long, self.rho_s, self._a_cap(ego), b, b
+                ),
+                -b,
+            )
+        a = max(a, (v_free - ego.v_long) / self.rho_s)  # never below the free speed
+        return None if a >= self._a_cap(ego) else self.command_for_accel(a, ego)
 
     def command_for_accel(self, accel_mps2: float, ego: EgoState) -> float:
         """The acceleration command that keeps the ego's acceleration <= ``accel_mps2``:
