@@ -69,6 +69,41 @@ def build_city(out_dir: Path) -> Path:
     return net
 
 
+def build_crossing(out_dir: Path) -> Path:
+    """A four-way crossing of one-lane two-way streets 100 m long (``in`` from the west,
+    ``east``, ``south``, ``north`` away from it, ``-x`` the other way) with guessed sidewalks
+    and netconvert's default corner radius: the right turn ``in`` -> ``south`` is a junction
+    path of radius 5.1 m (as tight as those of the Bologna town centres), tighter than the
+    default car can turn (7 m at full lock); the left turn ``in`` -> ``north`` 8 m."""
+    out_dir.mkdir(parents=True, exist_ok=True)
+    nodes = {"w": (-100, 0), "c": (0, 0), "e": (100, 0), "s": (0, -100), "n": (0, 100)}
+    (out_dir / "x.nod.xml").write_text(
+        "<nodes>"
+        + "".join(f'<node id="{k}" x="{x}" y="{y}"/>' for k, (x, y) in nodes.items())
+        + "</nodes>"
+    )
+    arms = {"in": ("w", "c"), "east": ("c", "e"), "south": ("c", "s"), "north": ("c", "n")}
+    edges = "".join(
+        f'<edge id="{k}" from="{a}" to="{b}" numLanes="1" speed="13.89"/>'
+        f'<edge id="-{k}" from="{b}" to="{a}" numLanes="1" speed="13.89"/>'
+        for k, (a, b) in arms.items()
+    )
+    (out_dir / "x.edg.xml").write_text(f"<edges>{edges}</edges>")
+    net = out_dir / "crossing.net.xml"
+    subprocess.run(
+        [
+            str(netconvert_binary()),
+            "--node-files", "x.nod.xml",
+            "--edge-files", "x.edg.xml",
+            "--sidewalks.guess", "true",
+            "--walkingareas", "true",
+            "--output-file", net.name,
+        ],
+        cwd=out_dir, check=True, capture_output=True,
+    )  # fmt: skip
+    return net
+
+
 def write_trips(
     path: Path, net: Path, *, begin_s: float, count: int, seed: int = 0, spacing_s: float = 2.0
 ) -> Path:

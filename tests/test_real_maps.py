@@ -11,13 +11,16 @@ import numpy as np
 import pytest
 import shapely
 from gymnasium.utils.env_checker import check_env
-from road_helpers import build_city, write_trips
+from road_helpers import build_city, build_crossing, write_trips
 
 import drl_safety
 from drl_safety import evaluate
+from drl_safety.controllers import make_controller
 from drl_safety.controllers.config import TrackingConfig
+from drl_safety.controllers.shield import FLAG_NAMES
 from drl_safety.controllers.tracking import TrackingController
 from drl_safety.env.driving_env import SumoDrivingEnv
+from drl_safety.env.sensors import PATH_AHEAD_M
 from drl_safety.errors import ConfigError, RouteError, SumoError
 from drl_safety.experiments.scenario import parse_scenario
 from drl_safety.world import sim as sim_module
@@ -292,6 +295,57 @@ def test_tracker_follows_the_route_through_a_left_turn(city: Path, road: Road, e
     assert visited == LEFT_TURN
     assert max(abs(h) for h in headings) < 0.6
     assert info["distance_m"] == pytest.approx(env.route.length - env.params.length, abs=3.0)
+
+
+@pytest.fixture(scope="module")
+def crossing(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    return build_crossing(tmp_path_factory.mktemp("crossing"))
+
+
+@pytest.mark.parametrize("turn", ["south", "north"])
+@pytest.mark.parametrize("name", ["tracking+shield", "blend+shield"])
+def test_shielded_controllers_take_a_tight_junction_turn(
+    crossing: Path, env_factory, name: str, turn: str
+) -> None:
+    """A right turn of radius 5.1 m (tighter than the car's 7 m at full lock) and a left turn
+    of 8 m, reached at 10 m/s: the shield slows for the turn (rule 5b) and steers along the
+    route's path through it (rule 3b, ``pathAhead``), so the car stays on the road and on its
+    route (``|trackPos| <= 1`` on every normal lane; before rule 3b ``tracking+shield`` came
+    out of the right turn at 1.18 and ``blend+shield`` at 2.69, or left the road in the left
+    turn, DDPG steering against the tracker) and reaches the route's end."""
+    env = env_factory(crossing, ego_route=["in", turn], ego_speed=10.0, max_steps=600)
+    ctl = make_controller(name)
+    ctl.reset(0)
+    obs, info = env.reset(seed=0)
+    worst, edges, done, turned = 0.0, [], False, False
+    while not done:
+        obs, _, term, trunc, info = env.step(ctl.act(obs))
+        done = term or trunc
+        lane = env.road.lanes[env.lane_ref.locate(info["x"], info["y"]).lane]
+        if not lane.internal:
+            worst = max(worst, abs(float(obs["trackPos"][0])))
+        if not edges or edges[-1] != info["edge_id"]:
+            edges.append(info["edge_id"])
+        turned = turned or bool(ctl.last_commands["flags"][FLAG_NAMES.index("turn")])
+    assert info["termination"] is None and info["truncated_reason"] == "end_of_road"
+    assert [e for e in edges if not e.startswith(":")] == ["in", turn]
+    assert worst < 0.8, worst
+    assert turned
+
+
+def test_path_ahead_follows_the_route_through_the_turn(crossing: Path, env_factory) -> None:
+    """``pathAhead`` from the lane before the right turn: straight ahead first, then bending
+    right (negative y) the way the junction path goes."""
+    env = env_factory(crossing, ego_route=["in", "south"], ego_start_pos_m=84.0, max_steps=5)
+    obs, _ = env.reset(seed=0)
+    path = obs["pathAhead"]
+    assert path.shape == (len(PATH_AHEAD_M), 2) and path.dtype == np.float32
+    assert np.all(np.diff(path[:, 0]) > 0.0)  # ahead of the car, in order
+    assert abs(path[0, 1]) < 0.1  # still straight 2 m ahead
+    assert obs["turnAhead"][0] == pytest.approx(6.5, abs=0.1)  # the junction path 6.5 m ahead
+    assert path[-1, 1] < -3.0 and path[-1, 1] - path[-2, 1] < -2.0  # 14 m ahead: turning south
+    dist = np.hypot(*np.diff(np.vstack([[0.0, 0.0], path]), axis=0).T)
+    assert np.all(dist <= np.diff([0.0, *PATH_AHEAD_M]) + 1e-3)  # chords no longer than arcs
 
 
 def test_sumo_driver_episodes_end_by_time_or_route(city: Path, late_trips: Path, env_factory):

@@ -164,6 +164,8 @@ from drl_safety.env.sensors import (
     NEIGHBOUR_COLUMNS,
     NEIGHBOURS_KEY,
     NEIGHBOURS_SHAPE,
+    PATH_AHEAD_KEY,
+    PATH_AHEAD_M,
     SENSOR_RANGE_M,
     TRACK_PRESETS,
     TURN_AHEAD_KEY,
@@ -177,7 +179,16 @@ NEIGHBOUR_RANGE_M = SENSOR_RANGE_M
 #: :mod:`drl_safety.env.sensors`).
 COL_PRESENT, COL_S_GAP, COL_D, COL_V_LONG, COL_V_LAT, COL_LENGTH, COL_WIDTH, COL_DECEL = range(8)
 #: Names of the entries of ``last_commands["flags"]``.
-FLAG_NAMES = ("intervened", "longitudinal", "lateral", "edge", "lane_change", "speed", "signal")
+FLAG_NAMES = (
+    "intervened",
+    "longitudinal",
+    "lateral",
+    "edge",
+    "lane_change",
+    "speed",
+    "signal",
+    "turn",
+)
 
 _MIN_SIDE_RAY_RAD = math.radians(30.0)  # rays at least this far off the heading see the edges
 _FIT_MAX_AHEAD_M = 60.0  # edge points used for the curvature fit, along the road [m]
@@ -294,6 +305,7 @@ class EgoLimits(Config):
     length_m: float = param(4.6, gt=0.0, unit="m", help="footprint length")
     width_m: float = param(1.8, gt=0.0, unit="m", help="footprint width")
     wheelbase_m: float = param(2.7, gt=0.0, unit="m", help="lf + lr")
+    rear_axle_m: float = param(1.5, ge=0.0, unit="m", help="footprint centre to rear axle (lr)")
     max_wheel_angle_rad: float = param(
         0.366519, gt=0.0, lt=math.pi / 2, unit="rad", help="wheel angle at steering +-1"
     )
@@ -410,6 +422,7 @@ class EgoLimits(Config):
             length_m=p.length,
             width_m=p.width,
             wheelbase_m=wheelbase,
+            rear_axle_m=p.lr,
             max_wheel_angle_rad=p.max_wheel_angle,
             lateral_accel_max_mps2=p.front_lateral_grip * p.mu * p.gravity,
             brake_decel_mps2=tuple(brake),
@@ -537,6 +550,43 @@ class ShieldConfig(Config):
         help="rule 5b (the turnAhead key): the speed through the route's next junction path is "
         "capped at sqrt(this fraction of the cornering limit x the path's radius); below the "
         "curve rule's fraction since a tracker lags the path in a junction's tight turn",
+    )
+    turn_steer_radius_m: float = param(
+        30.0,
+        gt=0.0,
+        unit="m",
+        help="rule 3b (the pathAhead and turnAhead keys): before and through a junction path of "
+        "a radius below this the shield steers along the route's path (pure pursuit) instead "
+        "of the inner controller",
+    )
+    turn_steer_ahead_s: float = param(
+        2.0,
+        ge=0.0,
+        unit="s",
+        help="rule 3b starts this long (at the current speed) before the junction path",
+    )
+    turn_steer_ahead_min_m: float = param(
+        6.0, ge=0.0, unit="m", help="rule 3b starts at least this far before the junction path"
+    )
+    turn_steer_settle_m: float = param(
+        0.3,
+        gt=0.0,
+        unit="m",
+        help="after the junction rule 3b steers until |laneOffset| is below this and the "
+        "heading error below turn_steer_settle_rad",
+    )
+    turn_steer_settle_rad: float = param(0.05, gt=0.0, unit="rad", help="see turn_steer_settle_m")
+    turn_steer_settle_max_s: float = param(
+        3.0, ge=0.0, unit="s", help="rule 3b hands back at the latest this long after the junction"
+    )
+    pursuit_lookahead_s: float = param(
+        0.8, gt=0.0, unit="s", help="rule 3b: pure pursuit's look-ahead time along the path"
+    )
+    pursuit_lookahead_min_m: float = param(
+        4.0, gt=0.0, unit="m", help="rule 3b: shortest look-ahead along the path"
+    )
+    pursuit_lookahead_max_m: float = param(
+        12.0, gt=0.0, unit="m", help="rule 3b: longest look-ahead along the path"
     )
     curvature_steps: int = param(
         5,
@@ -1070,6 +1120,8 @@ class Shield:
         self._prev_offset: float | None = None
         self._curvatures: list[float] = []  # the last curvature fits (speed rule)
         self._lanes: LaneChoice | None = None  # this step's laneChoice key (None: no key)
+        self._turn_steps = -1  # rule 3b: steps since the junction (-1: not steering)
+        self._path_speed = math.inf  # rule 3b's speed limit of this step [m/s]
         self.signals.reset()
 
     def _end_lane_change(self) -> None:
@@ -1102,6 +1154,13 @@ class Shield:
         if self._changing:
             steer = self.lane_change_steering(ego)
             reasons["lane_change"] = True
+        turn_steer = self._turn_steering(obs, ego)
+        if turn_steer is not None:
+            if self._changing:
+                self._end_lane_change()
+                reasons["lane_change"] = False
+            steer = turn_steer
+            reasons["turn"] = True
 
         # Lateral (vehicles) and road edge: the command, held for the response time, must
         # leave a recovery (full lock away at the recovery lateral acceleration) that keeps the
@@ -1136,6 +1195,8 @@ class Shield:
         self._curvatures.append(edges.curvature if edges.measured else 0.0)
         del self._curvatures[: -self.cfg.curvature_steps]
         speed_bound = _min_bound(self._speed_bound(ego, edges), self._turn_bound(obs, ego))
+        if turn_steer is not None and math.isfinite(self._path_speed):
+            speed_bound = _min_bound(speed_bound, self._profile_bound(ego, self._path_speed))
         if speed_bound is not None and accel > speed_bound:
             accel = speed_bound
             reasons["speed"] = True
@@ -1385,6 +1446,12 @@ class Shield:
             return None
         v_turn = self.turn_speed(radius)
         v_allowed = math.sqrt(v_turn * v_turn + _TURN_DECEL_FRACTION * self.b_min_ego * dist * 2.0)
+        return self._profile_bound(ego, v_allowed)
+
+    def _profile_bound(self, ego: EgoState, v_allowed: float) -> float | None:
+        """The acceleration command that brings the speed to ``v_allowed`` within one response
+        time, braking at most at b_min (up to full brake where the speed is far above); None
+        where full throttle for a step stays under it."""
         v = ego.v_long
         if v + self._a_cap(ego) * self.rho_s <= v_allowed:
             return None
@@ -1394,6 +1461,72 @@ class Shield:
         else:
             a = max(a, -self.b_min_ego)
         return self.command_for_accel(a, ego)
+
+    def _turn_steering(self, obs: Mapping[str, np.ndarray], ego: EgoState) -> float | None:
+        """Rule 3b: pure pursuit along the route's path (the ``pathAhead`` key) from
+        ``turn_steer_ahead_s`` (at least ``turn_steer_ahead_min_m``) before a junction path of
+        radius below ``turn_steer_radius_m`` (``turnAhead``) through it, and after it until the
+        car is settled on its lane; None elsewhere or without the keys.
+
+        The look-ahead point lies ``pursuit_lookahead_s`` of speed (clipped to the min and max)
+        along the path; the chord from the rear axle to it gives the curvature, and the
+        wheel angle ``atan(L kappa)`` the command."""
+        raw_turn, raw_path = obs.get(TURN_AHEAD_KEY), obs.get(PATH_AHEAD_KEY)
+        if raw_turn is None or raw_path is None:
+            return None
+        cfg = self.cfg
+        self._path_speed = math.inf
+        dist, radius = (float(v) for v in np.asarray(raw_turn, dtype=float).ravel()[:2])
+        reach = max(cfg.turn_steer_ahead_min_m, cfg.turn_steer_ahead_s * ego.v_long)
+        if radius < cfg.turn_steer_radius_m and dist <= reach:
+            self._turn_steps = 0
+        elif self._turn_steps >= 0:
+            self._turn_steps += 1
+            settled = (
+                abs(ego.offset) < cfg.turn_steer_settle_m
+                and abs(ego.heading_error) < cfg.turn_steer_settle_rad
+            )
+            if settled or self._turn_steps * self.step_length_s > cfg.turn_steer_settle_max_s:
+                self._turn_steps = -1
+                return None
+        else:
+            return None
+        path = np.asarray(raw_path, dtype=float).reshape(-1, 2)
+        look = min(
+            max(cfg.pursuit_lookahead_s * ego.v_long, cfg.pursuit_lookahead_min_m),
+            cfg.pursuit_lookahead_max_m,
+        )
+        ahead = np.asarray(PATH_AHEAD_M[: len(path)], dtype=float)
+        px = float(np.interp(look, ahead, path[:, 0]))
+        py = float(np.interp(look, ahead, path[:, 1]))
+        px += self.limits.rear_axle_m  # from the rear axle
+        chord2 = px * px + py * py
+        if chord2 < 1e-6:
+            return None
+        kappa = 2.0 * py / chord2
+        wheel = math.atan(self.limits.wheelbase_m * kappa)
+        self._path_speed = self._path_speed_limit(path, ahead, look)
+        return clip_unit(wheel / self.limits.max_wheel_angle_rad)
+
+    def _path_speed_limit(
+        self, path: NDArray[np.float64], ahead: NDArray[np.float64], look: float
+    ) -> float:
+        """Rule 3b's speed [m/s]: for each point of the path, the arc from the rear axle to
+        it has curvature ``2 y / (x^2 + y^2)``; where its radius is below
+        ``turn_steer_radius_m`` the speed stays under :meth:`turn_speed` of it, reached
+        braking at half b_min over the path beyond the look-ahead distance (a junction's kink
+        that ``turnAhead``'s mean radius does not show)."""
+        x = path[:, 0] + self.limits.rear_axle_m
+        y = path[:, 1]
+        kappa = np.abs(2.0 * y / np.maximum(x * x + y * y, 1e-6))
+        radius = 1.0 / np.maximum(kappa, 1e-9)
+        tight = radius < self.cfg.turn_steer_radius_m
+        if not tight.any():
+            return math.inf
+        a_lat = self.cfg.turn_lat_accel_fraction * self.limits.lateral_accel_max_mps2
+        room = np.maximum(ahead - look, 0.0)
+        v = np.sqrt(a_lat * radius + _TURN_DECEL_FRACTION * self.b_min_ego * room * 2.0)
+        return float(np.min(v[tight]))
 
     def _signal_bound(self, obs: Mapping[str, np.ndarray], ego: EgoState) -> float | None:
         """Rule 6: the acceleration command bound that stops the ego before a red (or amber)

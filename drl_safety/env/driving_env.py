@@ -31,7 +31,7 @@ from numpy.typing import NDArray
 
 from drl_safety.env.attribution import HISTORY_S, Attribution, RelState, classify
 from drl_safety.env.config import REWARDS, EnvConfig
-from drl_safety.env.lanes import LaneChoices, TurnAhead
+from drl_safety.env.lanes import LaneChoices, PathAhead, TurnAhead
 from drl_safety.env.lookahead import CurvatureAhead
 from drl_safety.env.placement import EgoPlacer
 from drl_safety.env.rewards import REWARD_SCALE, lane_limit_terms
@@ -42,6 +42,7 @@ from drl_safety.env.sensors import (
     NEIGHBOUR_RANGE_M,
     NEIGHBOURS_KEY,
     NEIGHBOURS_SHAPE,
+    PATH_AHEAD_KEY,
     SIGNAL_DISTANCE_KEY,
     SIGNAL_STATE_KEY,
     TURN_AHEAD_KEY,
@@ -224,6 +225,7 @@ class SumoDrivingEnv(gym.Env[Obs, NDArray[np.float32]]):
         self.lane_ref = LaneReference(self.road, self.route)
         self.lane_choices = LaneChoices(self.road, self.route)
         self.turn_ahead = TurnAhead(self.road, self.route)
+        self.path_ahead = PathAhead(self.road, self.route)
         self.curvature_ahead = CurvatureAhead(self.road, self.route)  # profiles built on use
         begin = cfg.begin_s
         if begin is None and self.route_file is not None:
@@ -796,6 +798,7 @@ class SumoDrivingEnv(gym.Env[Obs, NDArray[np.float32]]):
         obs[SIGNAL_DISTANCE_KEY], obs[SIGNAL_STATE_KEY] = signal_obs(frame.signal)
         obs[LANE_CHOICE_KEY] = self.lane_choices(frame.lane_point.lane)
         obs[TURN_AHEAD_KEY] = self.turn_ahead(frame.lane_point)
+        obs[PATH_AHEAD_KEY] = self.path_ahead(frame.lane_point, x, y, h)
         self.last_obs = obs
         return obs
 

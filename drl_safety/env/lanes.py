@@ -26,6 +26,16 @@ where the lane has no connection to the next edge, the
 tightest of the edge's paths. Capped at :data:`~drl_safety.env.sensors.TURN_RANGE_M`; both
 capped on the last edge of an open route. The radius is cached per lane; the distance costs a
 subtraction a step.
+
+The ``pathAhead`` key (:class:`PathAhead`): where the route goes from the reference lane, as a
+navigation map says it: the reference lane's centreline continued along the route (from a
+normal lane the junction path to the route's next edge, from its own lane where it connects,
+else from the nearest lane of its edge that does, then the lane that path leads to, and so on;
+from an internal lane its next part, then its target lane), sampled at
+:data:`~drl_safety.env.sensors.PATH_AHEAD_M` metres of path ahead of the ego's projection, in
+the ego frame (x forward, y left, from the car's centre). Past the route's end the last
+segment is continued straight. The polyline is cached per lane; a step costs two ``interp``
+calls of eight points and a rotation.
 """
 
 from __future__ import annotations
@@ -37,7 +47,7 @@ import numpy as np
 import sumolib
 from numpy.typing import NDArray
 
-from drl_safety.env.sensors import LANE_CHOICE_FIELDS, TURN_RANGE_M
+from drl_safety.env.sensors import LANE_CHOICE_FIELDS, PATH_AHEAD_M, TURN_RANGE_M
 from drl_safety.world.geometry import wrap_angle
 from drl_safety.world.road import LanePoint, Road, Route, via_chain
 
@@ -146,4 +156,109 @@ class TurnAhead:
         return _shape_radius(shape)
 
 
-__all__ = ["LaneChoices", "TurnAhead"]
+#: The cached path of a lane reaches at least this far past the lane's end [m].
+PATH_REACH_M = max(PATH_AHEAD_M) + 10.0
+_MAX_PARTS = 16  # lanes joined into one lane's path at most
+
+
+class PathAhead:
+    """The ``pathAhead`` values of the ego's reference lane for ``route`` (module docstring)."""
+
+    def __init__(self, road: Road, route: Route, ahead_m: tuple[float, ...] = PATH_AHEAD_M) -> None:
+        self.road = road
+        self.route = route
+        self.ahead_m = np.asarray(ahead_m, dtype=np.float64)
+        self._next = {e: route.edges[i + 1] for i, e in enumerate(route.edges[:-1])}
+        if route.closed:
+            self._next[route.edges[-1]] = route.edges[0]
+        self._paths: dict[int, tuple[NDArray[np.float64], NDArray[np.float64]]] = {}
+
+    def __call__(self, lp: LanePoint, x: float, y: float, psi: float) -> NDArray[np.float32]:
+        """The key's values for the reference lane point ``lp`` of the ego at ``(x, y)`` with
+        heading ``psi`` [rad] (a fresh (n, 2) array)."""
+        path = self._paths.get(lp.lane)
+        if path is None:
+            path = self._paths[lp.lane] = self._build(lp.lane)
+        arc, xy = path
+        where = lp.s + self.ahead_m
+        px = np.interp(where, arc, xy[:, 0]) - x
+        py = np.interp(where, arc, xy[:, 1]) - y
+        c, s = math.cos(psi), math.sin(psi)
+        out = np.empty((len(where), 2), np.float32)
+        out[:, 0] = c * px + s * py
+        out[:, 1] = c * py - s * px
+        return out
+
+    def _shape(self, lane_id: str) -> list[tuple[float, float]]:
+        k = self.road.lane_index.get(lane_id)
+        if k is not None:
+            return [(float(p[0]), float(p[1])) for p in self.road.lane_shapes[k]]
+        return [(float(p[0]), float(p[1])) for p in self.road.net.getLane(lane_id).getShape()]
+
+    def _onward(self, lane_id: str) -> list[str]:
+        """The lanes (internal parts, then a normal lane) the route's path takes after
+        ``lane_id``; empty where it ends."""
+        net = self.road.net
+        lane = net.getLane(lane_id)
+        if lane.getEdge().getFunction() == "internal":
+            out = lane.getOutgoing()
+            if not out:
+                return []
+            c = out[0]
+            via = c.getViaLaneID()
+            return [via] if via and via != lane_id else [c.getToLane().getID()]
+        edge = lane.getEdge().getID()
+        nxt = self._next.get(edge)
+        if nxt is None:
+            return []
+        conns = [c for c in lane.getOutgoing() if c.getTo().getID() == nxt]
+        if not conns:
+            here = lane.getIndex()
+            alternatives = [
+                c
+                for k in self.route.connecting.get(edge, ())
+                for c in net.getLane(self.road.lanes[k].lane_id).getOutgoing()
+                if c.getTo().getID() == nxt
+            ]
+            alternatives.sort(key=lambda c: abs(c.getFromLane().getIndex() - here))
+            conns = alternatives[:1]
+        conns = [c for c in conns if self.road.drivable(c.getToLane())] or conns
+        if not conns:
+            return []
+        here = lane.getIndex()
+        c = min(conns, key=lambda c: abs(c.getToLane().getIndex() - here))
+        return [*via_chain(net, c), c.getToLane().getID()]
+
+    def _build(self, lane: int) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """Arc lengths and points of lane ``lane``'s path, continued (module docstring)."""
+        pts = self._shape(self.road.lanes[lane].lane_id)
+        arc = [0.0]
+        for p, q in itertools.pairwise(pts):
+            arc.append(arc[-1] + math.dist(p, q))
+        own = arc[-1]
+        current = self.road.lanes[lane].lane_id
+        seen = {current}
+        parts = 0
+        while arc[-1] - own < PATH_REACH_M and parts < _MAX_PARTS:
+            onward = self._onward(current)
+            if not onward or onward[-1] in seen:
+                break
+            for lid in onward:
+                seen.add(lid)
+                for q in self._shape(lid):
+                    d = math.dist(pts[-1], q)
+                    if d > 1e-6:
+                        pts.append(q)
+                        arc.append(arc[-1] + d)
+            current = onward[-1]
+            parts += 1
+        # continued straight past the end
+        (x0, y0), (x1, y1) = pts[-2] if len(pts) > 1 else pts[-1], pts[-1]
+        d = math.hypot(x1 - x0, y1 - y0)
+        ux, uy = ((x1 - x0) / d, (y1 - y0) / d) if d > 1e-9 else (1.0, 0.0)
+        pts.append((x1 + ux * 1e3, y1 + uy * 1e3))
+        arc.append(arc[-1] + 1e3)
+        return np.asarray(arc, np.float64), np.asarray(pts, np.float64)
+
+
+__all__ = ["LaneChoices", "PathAhead", "TurnAhead"]

@@ -92,6 +92,15 @@ LANE_CHOICE_FIELDS = (
 TURN_AHEAD_KEY = "turnAhead"
 TURN_RANGE_M = SENSOR_RANGE_M
 
+#: The route's path ahead (drl_safety.env.lanes.PathAhead): the points of the reference lane's
+#: centreline continued along the route (through the junction path to the route's next edge
+#: and on) at PATH_AHEAD_M metres of path ahead of the ego's projection onto it, as (x forward,
+#: y left) [m] in the ego frame from its centre. A navigation map's path, not one of the paper's
+#: DDPG inputs.
+PATH_AHEAD_KEY = "pathAhead"
+PATH_AHEAD_M: tuple[float, ...] = (2.0, 3.0, 4.0, 5.0, 6.0, 8.0, 10.0, 14.0)
+PATH_AHEAD_SHAPE = (len(PATH_AHEAD_M), 2)
+
 # Observation keys and their (size, low, high, normalising scale) for the flat vector; a key of
 # OBS_SHAPES has that shape (``size`` values in all, flattened row by row).
 OBS_LAYOUT: dict[str, tuple[int, float, float, float]] = {
@@ -116,9 +125,13 @@ OBS_LAYOUT: dict[str, tuple[int, float, float, float]] = {
     SIGNAL_STATE_KEY: (len(SIGNAL_STATES), 0.0, 1.0, 1.0),
     LANE_CHOICE_KEY: (len(LANE_CHOICE_FIELDS), 0.0, np.inf, 1.0),
     TURN_AHEAD_KEY: (2, 0.0, TURN_RANGE_M, TURN_RANGE_M),
+    PATH_AHEAD_KEY: (2 * len(PATH_AHEAD_M), -np.inf, np.inf, SENSOR_RANGE_M),
 }
 #: Keys whose observation is not a vector.
-OBS_SHAPES: dict[str, tuple[int, ...]] = {NEIGHBOURS_KEY: NEIGHBOURS_SHAPE}
+OBS_SHAPES: dict[str, tuple[int, ...]] = {
+    NEIGHBOURS_KEY: NEIGHBOURS_SHAPE,
+    PATH_AHEAD_KEY: PATH_AHEAD_SHAPE,
+}
 
 # The paper's DDPG inputs (section 4.1): no opponent sensors.
 DDPG_KEYS: tuple[str, ...] = (
