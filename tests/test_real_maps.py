@@ -317,7 +317,8 @@ def test_shielded_controllers_take_a_tight_junction_turn(
     ctl = make_controller(name)
     ctl.reset(0)
     obs, info = env.reset(seed=0)
-    worst, edges, done, turned = 0.0, [], False, False
+    worst, done, turned = 0.0, False, False
+    edges: list[str] = []
     while not done:
         obs, _, term, trunc, info = env.step(ctl.act(obs))
         done = term or trunc
@@ -326,7 +327,8 @@ def test_shielded_controllers_take_a_tight_junction_turn(
             worst = max(worst, abs(float(obs["trackPos"][0])))
         if not edges or edges[-1] != info["edge_id"]:
             edges.append(info["edge_id"])
-        turned = turned or bool(ctl.last_commands["flags"][FLAG_NAMES.index("turn")])
+        flags = getattr(ctl, "last_commands", {})["flags"]
+        turned = turned or bool(flags[FLAG_NAMES.index("turn")])
     assert info["termination"] is None and info["truncated_reason"] == "end_of_road"
     assert [e for e in edges if not e.startswith(":")] == ["in", turn]
     assert worst < 0.8, worst

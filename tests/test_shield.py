@@ -610,3 +610,56 @@ def test_the_inner_controllers_own_records_are_kept() -> None:
     shield.act(make_obs())
     assert shield.last_commands["inner/learning"].tolist() == pytest.approx([0.2, 0.4])
     assert set(shield.last_commands) >= {"inner", "shield", "flags", "gap", "safe_distance"}
+
+
+# ------------------------------------------------------------------ rule 3b: tight junction turns
+def _right_turn_path(radius: float, start: float) -> np.ndarray:
+    """``pathAhead`` points: straight for ``start`` metres, then a right arc of ``radius``."""
+    from drl_safety.env.sensors import PATH_AHEAD_M
+
+    pts = []
+    for d in PATH_AHEAD_M:
+        if d <= start:
+            pts.append((d, 0.0))
+        else:
+            a = (d - start) / radius
+            pts.append((start + radius * math.sin(a), -radius * (1.0 - math.cos(a))))
+    return np.asarray(pts, np.float32)
+
+
+def test_rule_3b_steers_along_the_path_before_a_tight_turn() -> None:
+    """A junction path of radius 5 m, 3 m ahead at 8 m/s: the shield replaces the inner
+    command's steering by pure pursuit (right, flag ``turn``) and slows down for the arc;
+    10 m ahead at 2 m/s (outside 2 s and 6 m) the inner command passes unchanged."""
+    from drl_safety.controllers.shield import FLAG_NAMES
+    from drl_safety.env.sensors import PATH_AHEAD_KEY, TURN_AHEAD_KEY
+
+    shield = Shield(ConstantController(0.0, 1.0))
+    obs = make_obs(v=8.0, lanes_left=0, lanes_right=0)
+    obs[TURN_AHEAD_KEY] = np.array([3.0, 5.0], np.float32)
+    obs[PATH_AHEAD_KEY] = _right_turn_path(5.0, 3.0)
+    steer, accel = shield.act(obs)
+    flags = shield.last_commands["flags"]
+    assert steer < -0.2 and flags[FLAG_NAMES.index("turn")] == 1.0
+    assert accel < 0.0 and flags[FLAG_NAMES.index("speed")] == 1.0
+    shield.reset()
+    slow = make_obs(v=2.0, lanes_left=0, lanes_right=0)
+    slow[TURN_AHEAD_KEY] = np.array([10.0, 5.0], np.float32)
+    slow[PATH_AHEAD_KEY] = _right_turn_path(5.0, 10.0)
+    assert shield.act(slow)[0] == 0.0
+    assert shield.last_commands["flags"][FLAG_NAMES.index("turn")] == 0.0
+
+
+def test_rule_3b_is_off_without_a_tight_turn() -> None:
+    """A wide junction path (radius 100 m), or no pathAhead key: rule 3b does nothing."""
+    from drl_safety.env.sensors import PATH_AHEAD_KEY, TURN_AHEAD_KEY
+
+    shield = Shield(ConstantController(0.2, 0.0))
+    obs = make_obs(v=10.0, lanes_left=0, lanes_right=0)
+    obs[TURN_AHEAD_KEY] = np.array([0.0, 100.0], np.float32)
+    obs[PATH_AHEAD_KEY] = _right_turn_path(100.0, 0.0)
+    assert shield.act(obs)[0] == pytest.approx(0.2)
+    shield.reset()
+    obs[TURN_AHEAD_KEY] = np.array([0.0, 5.0], np.float32)
+    del obs[PATH_AHEAD_KEY]
+    assert shield.act(obs)[0] == pytest.approx(0.2)

@@ -54,6 +54,20 @@ action for exactly one step, with no delay and no brake lag (``world/vehicle.py`
    (``laneWidth``, ``laneOffset``), which also rules out lane changes. (Until today the
    command was held over the whole 1 s horizon: a bang-bang learner was clamped at 30-40 % of
    the steps on free roads although one step later the shield can always steer back.)
+   **3b. Tight junction turns** (the ``pathAhead`` and ``turnAhead`` keys; flag ``turn``):
+   from ``turn_steer_ahead_s`` (2 s, at least 6 m) before a junction path of radius below
+   ``turn_steer_radius_m`` (30 m) through it, and after it until the car is back on its lane
+   (``|laneOffset|`` < 0.3 m, heading error < 0.05 rad, at most 3 s), the shield steers along
+   the route's path instead of the inner controller: pure pursuit from the rear axle to the
+   path point ``pursuit_lookahead_s`` (0.8 s, 4-12 m) ahead, ``atan(L 2 y / (x^2 + y^2))``; and
+   the speed stays under :meth:`Shield.turn_speed` of every such chord's radius below 30 m,
+   reached braking at half b_min beyond the look-ahead point (a junction path's kink that the
+   mean radius of ``turnAhead`` does not show). The road-edge clamp still applies on top.
+   Why: the default car turns no tighter than 7 m (21 degrees of wheel angle), city junction
+   paths are 4-6 m; the lane tracker reacts only once the heading error builds and swings 2 m
+   wide, and a DDPG policy trained on circuits steers against the tracker (the blend's
+   steering saturates at 0.7). On the built-in maps no route has such a turn (``turnAhead``'s
+   radius is 200 m everywhere), so nothing changes there.
 4. **Speed in curves** (rule 5 in the flags): where the fitted road curvature has kept its sign
    for ``curvature_steps`` (5) steps, the speed is capped at
    ``sqrt(curve_lat_accel_fraction a_lat_max / |kappa|)`` (80 % of the cornering limit, the
@@ -98,7 +112,7 @@ action for exactly one step, with no delay and no brake lag (``world/vehicle.py`
 
 The intervention flags (``last_commands["flags"]``, :data:`FLAG_NAMES`) name the rule:
 ``longitudinal`` (1), ``lateral`` (2, 2b), ``edge`` (3), ``lane_change`` (5), ``speed`` (4),
-``signal`` (6).
+``signal`` (6), ``turn`` (3b).
 
 Observation
 -----------
