@@ -101,12 +101,6 @@ action for exactly one step, with no delay and no brake lag (``world/vehicle.py`
    any incentive: SUMO's strategic change). A lane line with road beyond it that is no lane
    of the ego's edge (the opposite carriageway) is not crossed (rule 2b).
 
-7. **No overtaking on the right** (``keep_right``, on by default; :meth:`Shield.
-   _keep_right_bound`): above 60 km/h a slower car in the lane to the left whose front is
-   ahead of the ego's is followed like a leader (comfortable braking on both sides, at most
-   ``b_min``), as SUMO's LC2013 makes its own drivers do (``lcOvertakeRight`` 0; the law in
-   most of Europe); flag ``longitudinal``.
-
 6. **Traffic lights** (:mod:`drl_safety.controllers.signals`, from the ``signalDistance`` and
    ``signalState`` keys): on red, and on amber where the ego can stop braking at most the
    comfortable ``signal_decel_mps2`` (default: ``b_min`` of the ego, half its full brake, SUMO's
@@ -116,9 +110,15 @@ action for exactly one step, with no delay and no brake lag (``world/vehicle.py`
    deceleration as ``b_min`` (harder, up to full brake, only where it must). Without a signal
    asking to stop (none in range, green, or no signal keys) nothing changes.
 
+7. **No overtaking on the right** (``keep_right``, on by default; :meth:`Shield.
+   _keep_right_bound`): above 60 km/h a slower car in the lane to the left whose front is
+   ahead of the ego's is followed like a leader (comfortable braking on both sides, at most
+   ``b_min``), as SUMO's LC2013 makes its own drivers do (``lcOvertakeRight`` 0; the law in
+   most of Europe); flag ``longitudinal``.
+
 The intervention flags (``last_commands["flags"]``, :data:`FLAG_NAMES`) name the rule:
 ``longitudinal`` (1), ``lateral`` (2, 2b), ``edge`` (3), ``lane_change`` (5), ``speed`` (4),
-``signal`` (6), ``turn`` (3b).
+``signal`` (6), ``turn`` (3b); rule 7 counts as ``longitudinal``.
 
 Observation
 -----------
