@@ -81,10 +81,21 @@ def test_lane_limit_terms_by_hand() -> None:
     assert t["lane_offset"] == pytest.approx(-0.5 * 0.4 * 20.0 * S)
     assert t["heading"] == pytest.approx(-22.0 * math.sin(0.1) * S)
     assert t["lateral_accel"] == pytest.approx(-5.0 * 0.1 * 20.0 * S)
+    assert t["steering_change"] == 0.0  # no change given
+    # a steering flip from -0.9 to +0.9 costs 0.25 * 1.8 of the pay at the limit
+    t = rewards.lane_limit_terms(20.0, 20.0, 0.0, 20.0, 0.0, 0.0, grip, steering_change=1.8)
+    assert t["steering_change"] == pytest.approx(-0.25 * 1.8 * 20.0 * S)
     # below the limit, centred, straight, within 80 % of the grip: only progress
     t = rewards.lane_limit_terms(15.0, 20.0, 0.0, 15.0, 0.0, -0.8 * grip, grip)
     assert t == pytest.approx(
-        {"progress": 15.0 * S, "speeding": 0, "lane_offset": 0, "heading": 0, "lateral_accel": 0}
+        {
+            "progress": 15.0 * S,
+            "speeding": 0,
+            "lane_offset": 0,
+            "heading": 0,
+            "lateral_accel": 0,
+            "steering_change": 0,
+        }
     )
 
 
@@ -115,9 +126,19 @@ def test_env_observes_curvature_and_reports_lane_limit_terms(env_factory) -> Non
     assert obs["latAccelAhead"] == pytest.approx(np.full(5, 12.0**2 / 98.4 / grip), rel=0.1)
     _, reward, *_, info = env.step([0.1, 0.5])
     terms = info["reward_terms"]
-    assert set(terms) == {"progress", "speeding", "lane_offset", "heading", "lateral_accel"}
+    assert set(terms) == {
+        "progress",
+        "speeding",
+        "lane_offset",
+        "heading",
+        "lateral_accel",
+        "steering_change",
+    }
+    assert terms["steering_change"] == pytest.approx(-0.25 * 0.1 * 13.89 * S, rel=1e-3)
     assert reward == pytest.approx(sum(terms.values()))
     assert terms["progress"] == pytest.approx(min(info["speed_along_axis_mps"], 13.89) * S)
+    _, _, *_, info = env.step([0.1, 0.5])
+    assert info["reward_terms"]["steering_change"] == 0.0  # the same steering as before
 
 
 # ------------------------------------------------------------------ goal measures

@@ -16,7 +16,13 @@ from pathlib import Path
 from typing import Any, Literal
 
 from drl_safety.config import Config, param
-from drl_safety.env.rewards import LANE_OFFSET_WEIGHT, LATERAL_FREE, LATERAL_WEIGHT, SPEEDING_WEIGHT
+from drl_safety.env.rewards import (
+    LANE_OFFSET_WEIGHT,
+    LATERAL_FREE,
+    LATERAL_WEIGHT,
+    SPEEDING_WEIGHT,
+    STEERING_WEIGHT,
+)
 from drl_safety.env.sensors import SensorConfig
 from drl_safety.errors import ConfigError
 from drl_safety.world.events import Event
@@ -96,6 +102,9 @@ class EnvConfig(Config):
     )
     reward_lateral_free: float = param(
         LATERAL_FREE, ge=0.0, le=1.0, help="lane_limit: share of the grip used without cost"
+    )
+    reward_steering_weight: float = param(
+        STEERING_WEIGHT, ge=0.0, help="lane_limit: cost per unit of steering change, x the pay"
     )
     sensor_preset: str = param("gym_torcs", help="rangefinder fan: gym_torcs or scr")
     track_angles_deg: tuple[float, ...] | None = param(

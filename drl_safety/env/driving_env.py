@@ -285,6 +285,7 @@ class SumoDrivingEnv(gym.Env[Obs, NDArray[np.float32]]):
         self._steps = 0
         self._distance = 0.0
         self._stall_steps = 0
+        self._steer_prev = self._steer_cmd = 0.0  # steering commands of the last two steps
         self._seg_hint = -1
         self._lane_point = None
         self._history.clear()
@@ -389,7 +390,9 @@ class SumoDrivingEnv(gym.Env[Obs, NDArray[np.float32]]):
             )
         if not np.all(np.isfinite(a)):
             raise ValueError(f"action is not finite: {action!r}; no step was taken")
-        self._simulate(min(max(float(a[0]), -1.0), 1.0), min(max(float(a[1]), -1.0), 1.0))
+        steer = min(max(float(a[0]), -1.0), 1.0)
+        self._steer_prev, self._steer_cmd = self._steer_cmd, steer
+        self._simulate(steer, min(max(float(a[1]), -1.0), 1.0))
         frame = self._measure(first=False)
         obs = self._observe(frame)
         reward, terms = self._reward(frame)
@@ -836,6 +839,8 @@ class SumoDrivingEnv(gym.Env[Obs, NDArray[np.float32]]):
                 lane_offset_weight=cfg.reward_lane_offset_weight,
                 lateral_weight=cfg.reward_lateral_weight,
                 lateral_free=cfg.reward_lateral_free,
+                steering_change=abs(self._steer_cmd - self._steer_prev),
+                steering_weight=cfg.reward_steering_weight,
             )
         if name in ("gym_torcs", "gym_torcs_limit"):
             along = vx * math.cos(angle)

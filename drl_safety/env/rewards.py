@@ -12,10 +12,17 @@ lane's limit:
 - ``heading``        ``-|v_x sin(lane heading error)|``: speed across the lane (weaving), as
   the gym_torcs reward's lateral term;
 - ``lateral_accel``  ``-LATERAL_WEIGHT * max(|a_y| / grip - LATERAL_FREE, 0) * v_lim``: lateral
-  acceleration above 80 % of the car's steady cornering grip (the goal's ceiling is 90 %).
+  acceleration above 80 % of the car's steady cornering grip (the goal's ceiling is 90 %);
+- ``steering_change`` ``-STEERING_WEIGHT * |steer_t - steer_{t-1}| * v_lim``: the change of the
+  steering command since the last step (0 at the first step of an episode). Without it the
+  lane5 and 42/48-input policies steered bang-bang (+-0.9 every few steps on a straight,
+  +-60 % of the grip in lateral acceleration), which is where their lane offsets and grip peaks
+  came from: a flip from -0.9 to +0.9 costs 45 % of the step's pay, a smooth correction of
+  0.05 about 1 %.
 
-The four weights are the env's ``reward_speeding_weight``, ``reward_lane_offset_weight``,
-``reward_lateral_weight`` and ``reward_lateral_free`` keys (defaults: the constants below).
+The weights are the env's ``reward_speeding_weight``, ``reward_lane_offset_weight``,
+``reward_lateral_weight``, ``reward_lateral_free`` and ``reward_steering_weight`` keys
+(defaults: the constants below).
 The weights scale with the limit so that the same offset or grip use costs the same share of the
 pay on a 50 km/h and a 130 km/h road.
 """
@@ -29,6 +36,7 @@ SPEEDING_WEIGHT = 3.0  # per m/s above the limit, against 1 per m/s of progress 
 LANE_OFFSET_WEIGHT = 0.5  # [1/m], times the pay at the limit
 LATERAL_FREE = 0.8  # share of the grip used without cost
 LATERAL_WEIGHT = 5.0  # per unit of grip share above LATERAL_FREE, times the pay at the limit
+STEERING_WEIGHT = 0.25  # per unit of steering command change, times the pay at the limit
 
 
 def lane_limit_terms(
@@ -44,12 +52,15 @@ def lane_limit_terms(
     lane_offset_weight: float = LANE_OFFSET_WEIGHT,
     lateral_weight: float = LATERAL_WEIGHT,
     lateral_free: float = LATERAL_FREE,
+    steering_change: float = 0.0,
+    steering_weight: float = STEERING_WEIGHT,
 ) -> dict[str, float]:
     """The ``lane_limit`` reward's named terms (their sum is the step's reward).
 
     ``v_axis`` speed along the lane [m/s], ``v_limit`` its limit [m/s], ``lane_offset_m`` from
     the lane centreline [m], ``vx`` speed along the car [m/s], ``heading_error`` lane heading
-    minus car heading [rad], ``lat_accel`` [m/s^2], ``grip`` the car's lateral limit [m/s^2];
+    minus car heading [rad], ``lat_accel`` [m/s^2], ``grip`` the car's lateral limit [m/s^2],
+    ``steering_change`` the steering command's change since the last step;
     the weights default to the module's constants (the env's ``reward_*`` keys set them).
     """
     pay = v_limit * REWARD_SCALE
@@ -60,6 +71,7 @@ def lane_limit_terms(
         "lane_offset": -lane_offset_weight * abs(lane_offset_m) * pay,
         "heading": -abs(vx * math.sin(heading_error)) * REWARD_SCALE,
         "lateral_accel": -lateral_weight * max(grip_share - lateral_free, 0.0) * pay,
+        "steering_change": -steering_weight * steering_change * pay,
     }
 
 
@@ -69,5 +81,6 @@ __all__ = [
     "LATERAL_WEIGHT",
     "REWARD_SCALE",
     "SPEEDING_WEIGHT",
+    "STEERING_WEIGHT",
     "lane_limit_terms",
 ]
