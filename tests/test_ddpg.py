@@ -639,3 +639,83 @@ def test_policy_load_errors(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> 
     spec_path.write_text("{not json")
     with pytest.raises(CheckpointError, match="unreadable"):
         DDPGPolicy.load(folder)
+
+
+# ----------------------------------------------------------------------------- TD3 options
+def test_td3_target_is_the_smaller_twin_value_with_clipped_smoothing() -> None:
+    agent = small_agent(seed=6, gamma=0.9, twin_critics=True)
+    assert agent.critic2 is not None and agent.critic2_target is not None
+    with torch.no_grad():  # the second target critic: the first's, reading 1.0 higher
+        agent.critic2_target.load_state_dict(agent.critic_target.state_dict())
+        agent.critic2_target.out.bias.add_(1.0)
+    obs2 = np.array([[0.1, -0.2, 0.3, 0.0, 1.0]], np.float32)
+    batch = ReplayBatch(
+        obs=np.zeros((1, 5), np.float32),
+        actions=np.zeros((1, 2), np.float32),
+        rewards=np.array([[0.5]], np.float32),
+        next_obs=obs2,
+        terminated=np.zeros((1, 1), np.float32),
+    )
+    with torch.no_grad():
+        s2 = torch.as_tensor(obs2)
+        a2 = agent.actor_target(s2)
+        q1 = float(agent.critic_target(s2, a2))
+        q2 = float(agent.critic2_target(s2, a2))
+    assert q2 == pytest.approx(q1 + 1.0, abs=1e-6)
+    assert agent.critic_targets(batch)[0, 0] == pytest.approx(0.5 + 0.9 * q1, abs=1e-6)
+    with torch.no_grad():  # and the other way round
+        agent.critic2_target.out.bias.sub_(2.0)
+    assert agent.critic_targets(batch)[0, 0] == pytest.approx(0.5 + 0.9 * (q1 - 1.0), abs=1e-5)
+    # smoothing: the noisy target action stays within +-clip of mu'(s') (and in [-1, 1])
+    smooth = small_agent(seed=6, target_noise=5.0, target_noise_clip=0.1)
+    seen = []
+    original = smooth._critic_target_fn
+
+    def spy(obs: torch.Tensor, act: torch.Tensor) -> torch.Tensor:
+        seen.append(act.detach().clone())
+        return original(obs, act)
+
+    smooth._critic_target_fn = spy
+    for _ in range(20):
+        smooth.critic_targets(batch)
+    mu = smooth.actor_target(torch.as_tensor(obs2)).detach()
+    deltas = torch.cat([a - mu for a in seen])
+    assert float(deltas.abs().max()) <= 0.1 + 1e-6
+    assert float(deltas.abs().max()) > 0.09  # std 5 saturates at the clip: noise was added
+
+
+def test_td3_policy_delay_updates_the_actor_and_targets_every_second_step() -> None:
+    agent = small_agent(seed=7, twin_critics=True, policy_delay=2, tau=0.5)
+    fill(agent, 50)
+    actor0 = [p.detach().clone() for p in agent.actor.parameters()]
+    target0 = [p.detach().clone() for p in agent.critic_target.parameters()]
+    critic0 = [p.detach().clone() for p in agent.critic2.parameters()]  # type: ignore[union-attr]
+    agent.update()  # update 1: critics only
+    assert all(torch.equal(a, b) for a, b in zip(actor0, agent.actor.parameters(), strict=True))
+    assert all(
+        torch.equal(a, b) for a, b in zip(target0, agent.critic_target.parameters(), strict=True)
+    )
+    assert not all(
+        torch.equal(a, b)
+        for a, b in zip(critic0, agent.critic2.parameters(), strict=True)  # type: ignore[union-attr]
+    )
+    agent.update()  # update 2: actor and targets too
+    assert not all(torch.equal(a, b) for a, b in zip(actor0, agent.actor.parameters(), strict=True))
+    assert not all(
+        torch.equal(a, b) for a, b in zip(target0, agent.critic_target.parameters(), strict=True)
+    )
+
+
+def test_td3_checkpoint_round_trip_keeps_the_twin(tmp_path: Path) -> None:
+    agent = small_agent(seed=8, twin_critics=True, policy_delay=2, target_noise=0.2)
+    fill(agent, 50)
+    for _ in range(3):
+        agent.update()
+    path = tmp_path / "ckpt.pt"
+    save_checkpoint(path, agent, include_buffer=True)
+    clone, _ = load_agent(path)
+    assert clone.critic2 is not None
+    for _ in range(4):
+        assert agent.update() == clone.update()
+    for a, b in ((agent.critic2, clone.critic2), (agent.actor, clone.actor)):
+        assert all(torch.equal(x, y) for x, y in zip(a.parameters(), b.parameters(), strict=True))

@@ -72,6 +72,24 @@ class DDPGConfig(Config):
         help="rewards are multiplied by this before storage (the paper divides its TORCS "
         "reward by 150 to keep one step in [0, 2]); Q values are in scaled units",
     )
+    # TD3's three fixes (Fujimoto, van Hoof, Meger 2018), each off by default (the paper's DDPG)
+    twin_critics: bool = param(
+        False,
+        help="TD3 clipped double Q: two critics, the target is the smaller of their target "
+        "values (against DDPG's overestimation)",
+    )
+    policy_delay: int = param(
+        1, ge=1, help="TD3: the actor and the targets update every policy_delay critic updates"
+    )
+    target_noise: float = param(
+        0.0,
+        ge=0.0,
+        help="TD3 target policy smoothing: std of the Gaussian noise added to mu'(s') in the "
+        "critic target (Fujimoto: 0.2); 0: none",
+    )
+    target_noise_clip: float = param(
+        0.5, gt=0.0, help="TD3: the target policy noise is clipped to +-this (Fujimoto: 0.5)"
+    )
     # replay and schedule
     buffer_size: int = param(
         1_000_000,

@@ -10,6 +10,12 @@ update:
     L_mu   = -mean Q(s, mu(s))                                     (eq 15, gradient to actor only)
     theta' <- theta' + tau * (theta - theta')                      (both targets)
 
+With ``twin_critics``, ``policy_delay`` and ``target_noise`` (TD3, Fujimoto et al. 2018; all off
+by default) the target is ``r + gamma (1 - terminated) min_i Q_i'(s', clip(mu'(s') + eps))``
+with ``eps ~ clip(N(0, target_noise), +-target_noise_clip)``, both critics regress on it (one
+optimiser over the summed losses), and the actor (on ``Q_1``) and the targets update every
+``policy_delay`` critic updates.
+
 The update is plain autograd with ``torch.optim.Adam(fused=True)``, public torch API only: the
 critic's weights are frozen while the actor loss back-propagates, so that pass computes only
 what the actor needs. (Hand-written backward passes with a private fused-Adam kernel, which
@@ -78,10 +84,14 @@ class DDPGAgent:
         self._actor_fn: Any = self.actor
         self._actor_target_fn: Any = self.actor_target
         self._critic_target_fn: Any = self.critic_target
+        self._critic2_target_fn: Any = self.critic2_target
         if config.compile:
             self._actor_fn = torch.compile(self.actor)
             self._actor_target_fn = torch.compile(self.actor_target)
             self._critic_target_fn = torch.compile(self.critic_target)
+            if self.critic2_target is not None:
+                self._critic2_target_fn = torch.compile(self.critic2_target)
+        self._last_actor_loss = 0.0  # reported on the critic-only updates of policy_delay
 
         self.buffer = ReplayBuffer(
             config.buffer_size, obs_dim, action_dim, np.random.default_rng(buffer_seq)
@@ -118,14 +128,30 @@ class DDPGAgent:
             final_init=config.final_init,
             generator=self.torch_generator,
         )
+        self.critic2: Critic | None = None
+        self.critic2_target: Critic | None = None
+        if config.twin_critics:
+            self.critic2 = Critic(
+                self.obs_dim,
+                self.action_dim,
+                config.critic_hidden,
+                action_layer=config.critic_action_layer,
+                final_init=config.final_init,
+                generator=self.torch_generator,
+            )
+            self.critic2_target = copy.deepcopy(self.critic2).requires_grad_(False)
         self.actor_target = copy.deepcopy(self.actor).requires_grad_(False)
         self.critic_target = copy.deepcopy(self.critic).requires_grad_(False)
+        critics = [self.critic] if self.critic2 is None else [self.critic, self.critic2]
+        targets = [self.critic_target]
+        if self.critic2_target is not None:
+            targets.append(self.critic2_target)
         self._actor_params = list(self.actor.parameters())
-        self._critic_params = list(self.critic.parameters())
+        self._critic_params = [p for c in critics for p in c.parameters()]
         self._online_params = [*self._actor_params, *self._critic_params]
         self._target_params = [
             *self.actor_target.parameters(),
-            *self.critic_target.parameters(),
+            *(p for t in targets for p in t.parameters()),
         ]
 
     def _build_optimisers(self) -> None:
@@ -238,7 +264,16 @@ class DDPGAgent:
     def _targets(
         self, rewards: torch.Tensor, next_obs: torch.Tensor, terminated: torch.Tensor
     ) -> torch.Tensor:
-        q_next = self._critic_target_fn(next_obs, self._actor_target_fn(next_obs))
+        cfg = self.config
+        a_next = self._actor_target_fn(next_obs)
+        if cfg.target_noise > 0.0:  # TD3 target policy smoothing
+            eps = torch.randn(a_next.shape, generator=self.torch_generator) * cfg.target_noise
+            a_next = (a_next + eps.clamp(-cfg.target_noise_clip, cfg.target_noise_clip)).clamp(
+                -1.0, 1.0
+            )
+        q_next = self._critic_target_fn(next_obs, a_next)
+        if self.critic2_target is not None:  # TD3 clipped double Q
+            q_next = torch.minimum(q_next, self._critic2_target_fn(next_obs, a_next))
         # y = r + gamma * (1 - terminated) * Q'(s', mu'(s')); truncation is stored as 0.
         return torch.addcmul(rewards, 1.0 - terminated, q_next, value=self.config.gamma)
 
@@ -256,10 +291,17 @@ class DDPGAgent:
         # Critic: L_Q = mean (Q(s, a) - y)^2 (eq 14).
         q = self.critic(obs, actions)
         critic_loss = (q - target).square().mean()
+        if self.critic2 is not None:
+            critic_loss = critic_loss + (self.critic2(obs, actions) - target).square().mean()
         self.critic_optim.zero_grad()
         critic_loss.backward()
         self._check_finite("critic", critic_loss, [p.grad for p in self._critic_params])
         self.critic_optim.step()
+
+        self.updates += 1
+        if self.updates % self.config.policy_delay != 0:  # TD3: a critic-only update
+            c, m = torch.stack((critic_loss.detach(), q.detach().mean())).tolist()
+            return c, self._last_actor_loss, m
 
         # Actor: L_mu = -mean Q(s, mu(s)) with the updated critic (eq 15); the critic's weights
         # are frozen meanwhile, so the backward pass computes only what the actor needs.
@@ -274,10 +316,10 @@ class DDPGAgent:
         self.actor_optim.step()
 
         self._soft_update_targets()
-        self.updates += 1
         c, a, m = torch.stack(
             (critic_loss.detach(), actor_loss.detach(), q.detach().mean())
         ).tolist()
+        self._last_actor_loss = a
         return c, a, m
 
     def _soft_update_targets(self) -> None:
@@ -317,6 +359,14 @@ class DDPGAgent:
             "critic": self.critic.state_dict(),
             "actor_target": self.actor_target.state_dict(),
             "critic_target": self.critic_target.state_dict(),
+            **(
+                {
+                    "critic2": self.critic2.state_dict(),
+                    "critic2_target": self.critic2_target.state_dict(),
+                }
+                if self.critic2 is not None and self.critic2_target is not None
+                else {}
+            ),
             "actor_optim": self.actor_optim.state_dict(),
             "critic_optim": self.critic_optim.state_dict(),
             "noise": self.noise.state_dict(),
@@ -332,7 +382,10 @@ class DDPGAgent:
                 f"dimensions (obs {state['obs_dim']}, action {state['action_dim']}) differ from "
                 f"this agent's (obs {self.obs_dim}, action {self.action_dim})"
             )
-        for name in ("actor", "critic", "actor_target", "critic_target"):
+        names = ["actor", "critic", "actor_target", "critic_target"]
+        if self.critic2 is not None:
+            names += ["critic2", "critic2_target"]
+        for name in names:
             getattr(self, name).load_state_dict(state[name])
         self.actor_optim.load_state_dict(state["actor_optim"])
         self.critic_optim.load_state_dict(state["critic_optim"])
