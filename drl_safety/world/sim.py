@@ -308,7 +308,13 @@ class Sim:
             return
         rest = list(edges[list(edges).index(road) :])
         if len(rest) > 1:
-            libsumo.vehicle.setRoute(EGO_ID, rest)
+            try:
+                libsumo.vehicle.setRoute(EGO_ID, rest)
+            except libsumo.TraCIException:
+                # SUMO refuses where its idea of the current edge is not the route's (seen once
+                # on bologna/acosta: "current edge '58[1]' not found in new route"); the ego
+                # keeps its one-edge route, the next placement retries.
+                return
 
     def place_ego_on_lane(self, lane_id: str, front_pos: float, speed: float) -> bool:
         """Put the ego on lane ``lane_id`` (its centre) with its front bumper at ``front_pos``
