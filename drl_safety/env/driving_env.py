@@ -178,6 +178,9 @@ class SumoDrivingEnv(gym.Env[Obs, NDArray[np.float32]]):
         self.action_space = spaces.Box(-1.0, 1.0, (2,), dtype=np.float32)
         self._track_angles = self.sensor_cfg.track_angles
         self._ray_angles = np.concatenate([self._track_angles, self.sensor_cfg.focus_angles])
+        # each distinct ray cast once: the default fans share three angles (focus -1, 0, +1
+        # degrees are track rays too); the track and focus values are picked back by index
+        self._ray_unique, self._ray_pick = np.unique(self._ray_angles, return_inverse=True)
         self._range = self.sensor_cfg.range_m
         self.sim = Sim(context_range_m=self._range)
         self._traffic_gen: TrafficGenerator | None = None
@@ -384,9 +387,10 @@ class SumoDrivingEnv(gym.Env[Obs, NDArray[np.float32]]):
             raise ValueError(
                 f"action must have shape (2,) = (steering, acceleration), got {a.shape}: {action!r}"
             )
-        if not np.all(np.isfinite(a)):
+        steer, accel = float(a[0]), float(a[1])
+        if not (math.isfinite(steer) and math.isfinite(accel)):
             raise ValueError(f"action is not finite: {action!r}; no step was taken")
-        self._simulate(min(max(float(a[0]), -1.0), 1.0), min(max(float(a[1]), -1.0), 1.0))
+        self._simulate(min(max(steer, -1.0), 1.0), min(max(accel, -1.0), 1.0))
         frame = self._measure(first=False)
         obs = self._observe(frame)
         reward, terms = self._reward(frame)
@@ -555,7 +559,7 @@ class SumoDrivingEnv(gym.Env[Obs, NDArray[np.float32]]):
             idx_list = np.argpartition(d2, N_NEIGHBOURS - 1)[:N_NEIGHBOURS].tolist()
             sel = packed[idx_list]
         else:
-            idx_list = list(range(n))
+            idx_list = range(n)  # all of them, in order (lane_details reads them without copying)
             sel = packed
         det = self.sim.lane_details(nb, idx_list)
         s_gap, d, v_long, v_lat = self._road_coords(st, lp, lane, sel, det, ego_lat)
@@ -571,7 +575,7 @@ class SumoDrivingEnv(gym.Env[Obs, NDArray[np.float32]]):
         rows[:, 7] = decel
         rows[:, 8] = sel[:, 2] - st.psi  # heading relative to the ego's, unwrapped (history only)
         dist = np.hypot(s_gap, d)
-        order = np.argsort(dist, kind="stable")
+        order = dist.argsort(kind="stable")
         if dist[order[-1]] > NEIGHBOUR_RANGE_M:
             order = order[dist[order] <= NEIGHBOUR_RANGE_M]
         rows = rows[order]
@@ -633,7 +637,7 @@ class SumoDrivingEnv(gym.Env[Obs, NDArray[np.float32]]):
         length = self.route.length
         if self.route.closed:
             coords, ce = coords % length, ce % length
-        arc = np.interp(np.append(coords, ce), knots, arcs)  # one call for both
+        arc = np.interp(np.concatenate((coords, (ce,))), knots, arcs)  # one call for both
         gap = arc[:-1] - arc[-1]
         if self.route.closed:
             gap = (gap + 0.5 * loop) % loop - 0.5 * loop
@@ -749,7 +753,8 @@ class SumoDrivingEnv(gym.Env[Obs, NDArray[np.float32]]):
         buf = np.empty(n_track + 55, np.float32)
         if frame.on_road:
             seg_a, seg_d = self.road.boundary_segments(x, y, self._range)
-            buf[: n_track + 5] = rangefinders(x, y, h, self._ray_angles, seg_a, seg_d, self._range)
+            dist = rangefinders(x, y, h, self._ray_unique, seg_a, seg_d, self._range)
+            buf[: n_track + 5] = dist[self._ray_pick]
         else:
             buf[: n_track + 5] = -1.0
         sectors, _ = opponent_sectors(x, y, h, frame.neighbours.xy, self._range)
@@ -943,7 +948,7 @@ class SumoDrivingEnv(gym.Env[Obs, NDArray[np.float32]]):
         gaps = np.hypot(np.maximum(lon_gap, 0.0), np.maximum(lat_gap, 0.0))
         collided = False
         hit = -1
-        near = np.flatnonzero(gaps < CONTACT_CHECK_M)
+        near = (gaps < CONTACT_CHECK_M).nonzero()[0]
         if near.size:
             ego_r = rect_corners(
                 np.array(st.x),
@@ -968,7 +973,7 @@ class SumoDrivingEnv(gym.Env[Obs, NDArray[np.float32]]):
         # relative longitudinal speed of each opponent in the ego frame
         rel_lon = nb.speed * np.cos(nb.heading - st.psi) - st.vx
         closing = np.where(lon > 0, -rel_lon, rel_lon)
-        ok = np.flatnonzero((lat_gap < 0.3) & (closing > 0.05))
+        ok = ((lat_gap < 0.3) & (closing > 0.05)).nonzero()[0]
         ttc = float((np.maximum(lon_gap[ok], 0.0) / closing[ok]).min()) if ok.size else math.inf
         return float(gaps.min()), ttc, collided, hit
 

@@ -182,7 +182,7 @@ def rangefinders(
     When every ray points within +-90 degrees of the heading, segments wholly behind the car
     cannot be hit and are dropped before the (rays x segments) intersection.
     """
-    if seg_a.shape[0] > 32 and float(np.max(np.abs(rel_angles))) <= 0.5 * math.pi:
+    if seg_a.shape[0] > 32 and float(np.abs(rel_angles).max()) <= 0.5 * math.pi:
         c, s = math.cos(heading), math.sin(heading)
         ahead0 = (seg_a[:, 0] - x) * c + (seg_a[:, 1] - y) * s
         ahead1 = ahead0 + seg_d[:, 0] * c + seg_d[:, 1] * s

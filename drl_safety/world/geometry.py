@@ -47,14 +47,20 @@ def ray_cast(
     py = (seg_a[:, 1] - oy)[None, :]
     sx = seg_d[:, 0][None, :]
     sy = seg_d[:, 1][None, :]
-    denom = rx * sy - ry * sx  # cross(r, s)
+    # (R, N) arrays, computed in place where that saves a temporary
+    inv = rx * sy
+    inv -= ry * sx  # cross(r, s)
     with np.errstate(divide="ignore", invalid="ignore"):
-        inv = 1.0 / denom
+        np.divide(1.0, inv, out=inv)
         t = (px * sy - py * sx) * inv  # distance along the ray
-        u = (px * ry - py * rx) * inv  # fraction along the segment
-        hit = (t >= 0.0) & (u >= 0.0) & (u <= 1.0)  # u in [0, 1]: inv, so t, is finite
+        u = px * ry
+        u -= py * rx
+        u *= inv  # fraction along the segment
+    hit = t >= 0.0
+    hit &= u >= 0.0
+    hit &= u <= 1.0  # u in [0, 1]: inv, so t, is finite
     # the nearest hit of each ray, max_range where none is nearer
-    return np.min(t, axis=1, initial=max_range, where=hit)
+    return np.minimum.reduce(t, axis=1, initial=max_range, where=hit)
 
 
 def rect_corners(

@@ -408,7 +408,8 @@ class Sim:
         if not idx:
             e = np.zeros(0)
             return LaneDetails((), e, e, e, (), e, e, np.zeros((0, 5)))
-        rows = [raw[i] for i in idx]
+        whole = idx == range(len(raw))  # every vehicle, in order: no gathering
+        rows = raw if whole else [raw[i] for i in idx]
         types = tuple([v[vtp] for v in rows])
         cache = self._vtype_decel
         dd = [cache[t] if t in cache else self._read_vtype_decel(t) for t in types]
@@ -417,7 +418,7 @@ class Sim:
             dd = [over.get(nb.ids[i], d) for i, d in zip(idx, dd, strict=True)]
         num = np.empty((len(idx), 5))
         if nb.lane_num is not None:
-            num[:, :3] = nb.lane_num[idx]
+            num[:, :3] = nb.lane_num if whole else nb.lane_num[idx]
         else:
             num[:, :3] = [(v[lpos], v[llat], v[slat]) for v in rows]
         num[:, 3:] = dd
