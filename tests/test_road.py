@@ -46,3 +46,28 @@ def test_default_routes(circle_road: Road) -> None:
     assert route.length == pytest.approx(2 * math.pi * 100.0, rel=2e-3)
     highway = load_road(NET_DIR / "highway.net.xml").make_route(None)
     assert not highway.closed and highway.edges[0] == "h0" and "r0" not in highway.edges
+
+
+@pytest.mark.parametrize(
+    "name", ["train_circuit", "test_circuit", "highway", "circle", "generated:3"]
+)
+def test_on_road_near_a_segment_agrees_with_the_area_test(name: str) -> None:
+    """The shortcut of ``on_road_near`` (inside a lane segment's rectangle) never says "on the
+    road" where the drivable area does not: random points around random segments, inside,
+    along the edges and beyond the ends, and points with their projection's segment."""
+    from drl_safety.world.road_networks import resolve_net
+
+    road = load_road(resolve_net(name))
+    rng = np.random.default_rng(0)
+    n_seg = road.seg_a.shape[0]
+    for _ in range(4000):
+        seg = int(rng.integers(n_seg))
+        (ax, ay), (dx, dy) = road.seg_a[seg], road.seg_d[seg]
+        half = 0.5 * road.lanes[int(road.seg_lane[seg])].width
+        t, off = rng.uniform(-0.2, 1.2), rng.uniform(-1.3, 1.3) * half
+        ln = math.hypot(dx, dy)
+        x, y = ax + t * dx - off * dy / ln, ay + t * dy + off * dx / ln
+        assert road.on_road_near(x, y, seg) == road.on_road(x, y), (seg, t, off)
+        px, py = ax + rng.normal(0.0, 3.0), ay + rng.normal(0.0, 3.0)
+        assert road.on_road_near(px, py, road.project(px, py).segment) == road.on_road(px, py)
+    assert road.on_road_near(0.0, 0.0, -1) == road.on_road(0.0, 0.0)

@@ -458,7 +458,7 @@ class SumoDrivingEnv(gym.Env[Obs, NDArray[np.float32]]):
             neighbours=nb,
             lane_point=lp,
             lane=lane,
-            on_road=self.road.on_road(st.x, st.y),
+            on_road=self.road.on_road_near(st.x, st.y, lp.segment),
             lane_err=lane_err,
             track_pos=(lp.lateral + lane.centre_offset) / lane.half_width,
             v_axis=v_axis,

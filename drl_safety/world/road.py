@@ -30,6 +30,9 @@ from drl_safety.world.geometry import FloatArray
 LANE_CELL_M = 8.0  # grid cell of the lane-segment index [m]
 BOUNDARY_CELL_M = 25.0  # grid cell of the boundary-segment index [m]
 HINT_EDGE_MARGIN_M = 0.3  # the projection fast path is not used this close to a lane edge [m]
+# on_road_near answers at once this far inside a lane's polygon [m]: far more than the drivable
+# area's 5 mm simplification can move its boundary into a lane (its 5 cm closing only adds)
+ON_LANE_MARGIN_M = 0.05
 KINK_RAD = math.radians(10.0)  # a lane centreline turning more at a vertex has a kink there
 KINK_BLEND_M = 4.0  # the heading turns linearly over this length [m] centred on a kink
 
@@ -428,6 +431,21 @@ class Road:
     def on_road(self, x: float, y: float) -> bool:
         """Whether the point lies on the drivable area (lanes and junctions)."""
         return bool(shapely.contains_xy(self.area, x, y))
+
+    def on_road_near(self, x: float, y: float, segment: int) -> bool:
+        """:meth:`on_road`, answered without the area test where the point lies alongside
+        lane centreline segment ``segment`` (e.g. a projection's ``segment``): its foot
+        strictly inside the segment, at most the lane's half width less
+        :data:`ON_LANE_MARGIN_M` from it. That rectangle is part of the lane's polygon, so of
+        the drivable area. Elsewhere, or with ``segment`` < 0, the area test decides."""
+        if segment >= 0:
+            ax, ay, dx, dy, len2, ln, lane, _, _ = self._seg_rows[segment]
+            px, py = x - ax, y - ay
+            along = px * dx + py * dy  # foot at along / len2 of the segment
+            reach = (self._lane_half[lane] - ON_LANE_MARGIN_M) * ln
+            if 0.0 < along < len2 and abs(dx * py - dy * px) <= reach:
+                return True
+        return self.on_road(x, y)
 
     def _lane_candidates(self, x: float, y: float) -> NDArray[np.intp]:
         key = (math.floor(x / LANE_CELL_M), math.floor(y / LANE_CELL_M))
