@@ -82,9 +82,9 @@ def test_lane_limit_terms_by_hand() -> None:
     assert t["heading"] == pytest.approx(-22.0 * math.sin(0.1) * S)
     assert t["lateral_accel"] == pytest.approx(-5.0 * 0.1 * 20.0 * S)
     assert t["steering_change"] == 0.0  # no change given
-    # a steering flip from -0.9 to +0.9 costs 0.25 * 1.8 of the pay at the limit
+    # a steering flip from -0.9 to +0.9 costs 0.05 * 1.8 of the pay at the limit
     t = rewards.lane_limit_terms(20.0, 20.0, 0.0, 20.0, 0.0, 0.0, grip, steering_change=1.8)
-    assert t["steering_change"] == pytest.approx(-0.25 * 1.8 * 20.0 * S)
+    assert t["steering_change"] == pytest.approx(-0.05 * 1.8 * 20.0 * S)
     # below the limit, centred, straight, within 80 % of the grip: only progress
     t = rewards.lane_limit_terms(15.0, 20.0, 0.0, 15.0, 0.0, -0.8 * grip, grip)
     assert t == pytest.approx(
@@ -134,7 +134,7 @@ def test_env_observes_curvature_and_reports_lane_limit_terms(env_factory) -> Non
         "lateral_accel",
         "steering_change",
     }
-    assert terms["steering_change"] == pytest.approx(-0.25 * 0.1 * 13.89 * S, rel=1e-3)
+    assert terms["steering_change"] == pytest.approx(-0.05 * 0.1 * 13.89 * S, rel=1e-3)
     assert reward == pytest.approx(sum(terms.values()))
     assert terms["progress"] == pytest.approx(min(info["speed_along_axis_mps"], 13.89) * S)
     _, _, *_, info = env.step([0.1, 0.5])
