@@ -120,25 +120,11 @@ class DDPGAgent:
             final_init=config.final_init,
             generator=self.torch_generator,
         )
-        self.critic = Critic(
-            self.obs_dim,
-            self.action_dim,
-            config.critic_hidden,
-            action_layer=config.critic_action_layer,
-            final_init=config.final_init,
-            generator=self.torch_generator,
-        )
+        self.critic = self._new_critic()
         self.critic2: Critic | None = None
         self.critic2_target: Critic | None = None
         if config.twin_critics:
-            self.critic2 = Critic(
-                self.obs_dim,
-                self.action_dim,
-                config.critic_hidden,
-                action_layer=config.critic_action_layer,
-                final_init=config.final_init,
-                generator=self.torch_generator,
-            )
+            self.critic2 = self._new_critic()
             self.critic2_target = copy.deepcopy(self.critic2).requires_grad_(False)
         self.actor_target = copy.deepcopy(self.actor).requires_grad_(False)
         self.critic_target = copy.deepcopy(self.critic).requires_grad_(False)
@@ -153,6 +139,18 @@ class DDPGAgent:
             *self.actor_target.parameters(),
             *(p for t in targets for p in t.parameters()),
         ]
+
+    def _new_critic(self) -> Critic:
+        """A critic of the config's shape, initialised from ``torch_generator``."""
+        config = self.config
+        return Critic(
+            self.obs_dim,
+            self.action_dim,
+            config.critic_hidden,
+            action_layer=config.critic_action_layer,
+            final_init=config.final_init,
+            generator=self.torch_generator,
+        )
 
     def _build_optimisers(self) -> None:
         """One Adam per network (the critic's with L2 weight decay)."""
