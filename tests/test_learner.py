@@ -53,8 +53,11 @@ validation_max_steps = 60
 def test_presets_paper_is_the_papers_33_and_lane_adds_lane_inputs() -> None:
     assert preset_keys("paper") == DDPG_KEYS
     assert flat_size(preset_keys("paper")) == 33
-    assert preset_keys("lane") == (*LANE_KEYS, "curvatureAhead", "speedRatio", "latAccelAhead")
-    assert flat_size(preset_keys("lane")) == 33 + 4 + 2 * len(CURVATURE_AHEAD_M) + 1
+    assert preset_keys("lane") == (*LANE_KEYS, "curvatureAhead")
+    assert flat_size(preset_keys("lane")) == 33 + 4 + len(CURVATURE_AHEAD_M)
+    ratios = preset_keys("lane_ratios")
+    assert ratios == (*LANE_KEYS, "curvatureAhead", "speedRatio", "latAccelAhead")
+    assert flat_size(ratios) == 33 + 4 + 2 * len(CURVATURE_AHEAD_M) + 1
     with pytest.raises(ConfigError, match="nope") as err:
         preset_keys("nope")
     assert err.value.key_path == "obs_preset"
@@ -82,8 +85,12 @@ def test_lane_limit_terms_by_hand() -> None:
     assert t["heading"] == pytest.approx(-22.0 * math.sin(0.1) * S)
     assert t["lateral_accel"] == pytest.approx(-5.0 * 0.1 * 20.0 * S)
     assert t["steering_change"] == 0.0  # no change given
-    # a steering flip from -0.9 to +0.9 costs 0.05 * 1.8 of the pay at the limit
+    # a steering flip from -0.9 to +0.9: no cost by default, 0.05 * 1.8 of the pay at 0.05
     t = rewards.lane_limit_terms(20.0, 20.0, 0.0, 20.0, 0.0, 0.0, grip, steering_change=1.8)
+    assert t["steering_change"] == 0.0  # off by default
+    t = rewards.lane_limit_terms(
+        20.0, 20.0, 0.0, 20.0, 0.0, 0.0, grip, steering_change=1.8, steering_weight=0.05
+    )
     assert t["steering_change"] == pytest.approx(-0.05 * 1.8 * 20.0 * S)
     # below the limit, centred, straight, within 80 % of the grip: only progress
     t = rewards.lane_limit_terms(15.0, 20.0, 0.0, 15.0, 0.0, -0.8 * grip, grip)
@@ -116,7 +123,9 @@ def test_curvature_profile_of_the_circle_and_the_straight(
 @pytest.mark.sumo
 def test_env_observes_curvature_and_reports_lane_limit_terms(env_factory) -> None:
     pytest.importorskip("libsumo")
-    env = env_factory("circle", reward="lane_limit", ego_speed=12.0, ego_lane=1)
+    env = env_factory(
+        "circle", reward="lane_limit", ego_speed=12.0, ego_lane=1, reward_steering_weight=0.05
+    )
     obs, _ = env.reset(seed=0)
     assert obs["curvatureAhead"].shape == (len(CURVATURE_AHEAD_M),)
     assert obs["curvatureAhead"] == pytest.approx(np.full(5, 1 / 98.4), rel=0.1)

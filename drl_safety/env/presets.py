@@ -3,14 +3,16 @@
 
 - ``paper``: the paper's 29 + 4 inputs (section 4.1; :data:`~drl_safety.env.sensors.DDPG_KEYS`).
 - ``lane`` (the training default, beyond the paper): the paper's inputs plus what a car's lane
-  camera and map give: ``laneOffset``, ``laneHeadingError``, ``laneWidth``, ``speedLimit``,
-  ``curvatureAhead``, and the two ratios a driver judges by, ``speedRatio`` (speed over the
-  limit) and ``latAccelAhead`` (the lateral acceleration the curves ahead would need at the
-  present speed, over the grip): the targets "at the limit" and "within the grip" are then
-  the same numbers on every road, whatever its limit and radii. The TORCS inputs describe the
-  carriageway (``trackPos`` is the offset from its centre, the rangefinders see its edges), so
-  a policy on them can hold the carriageway centre but not a lane, nor know a limit that is
-  not written into the road's shape.
+  camera and map give: ``laneOffset``, ``laneHeadingError``, ``laneWidth``, ``speedLimit`` and
+  ``curvatureAhead``. The TORCS inputs describe the carriageway (``trackPos`` is the offset
+  from its centre, the rangefinders see its edges), so a policy on them can hold the
+  carriageway centre but not a lane, nor know a limit that is not written into the road's
+  shape.
+- ``lane_ratios``: ``lane`` plus the two ratios a driver judges by, ``speedRatio`` (speed over
+  the limit) and ``latAccelAhead`` (the lateral acceleration the curves ahead would need at
+  the present speed, over the grip), so that the targets "at the limit" and "within the grip"
+  are the same numbers on every road. Measured against ``lane`` over five seeds it was not
+  better (README, Training), so it is not the default.
 
 A trained policy records its keys in ``policy.json`` (``obs_keys``); everything that runs a policy
 (the ``ddpg`` controller, batch, evaluate, the shield) reads the keys from there, not from here.
@@ -24,6 +26,14 @@ from drl_safety.errors import ConfigError
 OBS_PRESETS: dict[str, tuple[str, ...]] = {
     "paper": DDPG_KEYS,
     "lane": (
+        *DDPG_KEYS,
+        "laneOffset",
+        "laneHeadingError",
+        "laneWidth",
+        "speedLimit",
+        "curvatureAhead",
+    ),
+    "lane_ratios": (
         *DDPG_KEYS,
         "laneOffset",
         "laneHeadingError",

@@ -14,12 +14,12 @@ lane's limit:
 - ``lateral_accel``  ``-LATERAL_WEIGHT * max(|a_y| / grip - LATERAL_FREE, 0) * v_lim``: lateral
   acceleration above 80 % of the car's steady cornering grip (the goal's ceiling is 90 %);
 - ``steering_change`` ``-STEERING_WEIGHT * |steer_t - steer_{t-1}| * v_lim``: the change of the
-  steering command since the last step (0 at the first step of an episode). Without it the
-  lane5 and 42/48-input policies steered bang-bang (+-0.9 every few steps on a straight,
-  +-60 % of the grip in lateral acceleration), which is where their lane offsets and grip peaks
-  came from: a flip from -0.9 to +0.9 costs 9 % of the step's pay, a smooth correction of
-  0.05 a quarter of a percent. (0.25, five times that, made the policies sluggish: they ran
-  wide out of curves; README, Training.)
+  steering command since the last step (0 at the first step of an episode). Off by default
+  (weight 0, so the lane5 recipe trains as it did). Without it the policies steer bang-bang
+  (+-0.9 every few steps on a straight, +-60 % of the grip in lateral acceleration); at 0.05 a
+  flip from -0.9 to +0.9 costs 9 % of the step's pay and the policies steer smoothly, at 0.25
+  they ran wide out of curves; over five seeds neither made more episodes meet the goal
+  (README, Training).
 
 The weights are the env's ``reward_speeding_weight``, ``reward_lane_offset_weight``,
 ``reward_lateral_weight``, ``reward_lateral_free`` and ``reward_steering_weight`` keys
@@ -37,7 +37,7 @@ SPEEDING_WEIGHT = 3.0  # per m/s above the limit, against 1 per m/s of progress 
 LANE_OFFSET_WEIGHT = 0.5  # [1/m], times the pay at the limit
 LATERAL_FREE = 0.8  # share of the grip used without cost
 LATERAL_WEIGHT = 5.0  # per unit of grip share above LATERAL_FREE, times the pay at the limit
-STEERING_WEIGHT = 0.05  # per unit of steering command change, times the pay at the limit
+STEERING_WEIGHT = 0.0  # per unit of steering command change, times the pay at the limit (off)
 
 
 def lane_limit_terms(
