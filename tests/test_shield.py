@@ -246,7 +246,8 @@ def test_acceleration_is_capped_where_full_throttle_would_violate_the_safe_dista
 
 def test_a_cut_in_inside_the_safe_distance_gets_the_proper_response() -> None:
     limits = EgoLimits()
-    shield = Shield(ConstantController(0.0, 0.3), vehicle=limits, step_length_s=DT)
+    cfg = ShieldConfig(keep_right=False)  # rule 7 would follow the slower car on the left
+    shield = Shield(ConstantController(0.0, 0.3), cfg, vehicle=limits, step_length_s=DT)
     gap = 12.0
     # Centred in the left lane and moving straight: not in the path, nothing to do.
     out = shield.act(make_obs(v=20.0, rows=[car(ahead(gap), W, 15.0)]))
@@ -255,6 +256,24 @@ def test_a_cut_in_inside_the_safe_distance_gets_the_proper_response() -> None:
     out = shield.act(make_obs(v=20.0, rows=[car(ahead(gap), 2.3, 15.0, v_lat=-1.0)]))
     assert out[1] < 0.0 and shield.reasons["longitudinal"]
     assert limits.decel_at(-float(out[1])) >= rss.proper_braking(gap, 20.0, 15.0, 4.5) - 1e-9
+
+
+def test_rule_7_follows_a_slower_car_on_the_left_above_60_kmh_only() -> None:
+    limits = EgoLimits()
+    shield = Shield(ConstantController(0.0, 0.3), vehicle=limits, step_length_s=DT)
+    left_car = car(ahead(12.0), W, 15.0)  # centred in the lane to the left, 5 m/s slower
+    out = shield.act(make_obs(v=20.0, rows=[left_car]))
+    assert out[1] < 0.3 and shield.reasons["longitudinal"]
+    # it brakes, at the ego's comfortable b_min (the command is float32)
+    assert out[1] < 0.0
+    assert limits.decel_at(-float(out[1])) == pytest.approx(shield.b_min_ego, rel=1e-5)
+    # below 60 km/h passing on the right is allowed; a faster car on the left is no concern;
+    # nor is one in the lane to the right
+    for v, row in ((16.0, car(ahead(12.0), W, 10.0)), (20.0, car(ahead(12.0), W, 25.0))):
+        out = shield.act(make_obs(v=v, rows=[row]))
+        assert out.tolist() == pytest.approx([0.0, 0.3])
+    out = shield.act(make_obs(v=20.0, rows=[car(ahead(12.0), -W, 15.0)]))
+    assert out.tolist() == pytest.approx([0.0, 0.3])
 
 
 # --------------------------------------------------------------------------------------------
