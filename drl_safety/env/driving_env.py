@@ -798,9 +798,7 @@ class SumoDrivingEnv(gym.Env[Obs, NDArray[np.float32]]):
             "sumoSafeSpeed": buf[k + 49 : k + 50],
             "curvatureAhead": curvature,
             "speedRatio": np.array([st.vx / lane.speed if lane.speed > 0.0 else 0.0], np.float32),
-            "latAccelAhead": (curvature * np.float32(st.vx * st.vx / self._grip)).astype(
-                np.float32
-            ),
+            "latAccelAhead": curvature * np.float32(st.vx * st.vx / self._grip),
             NEIGHBOURS_KEY: (
                 frame.neighbours_obs
                 if frame.neighbours_obs is not None
