@@ -296,8 +296,8 @@ class DDPGAgent:
         self._check_finite("critic", critic_loss, [p.grad for p in self._critic_params])
         self.critic_optim.step()
 
-        self.updates += 1
-        if self.updates % self.config.policy_delay != 0:  # TD3: a critic-only update
+        if (self.updates + 1) % self.config.policy_delay != 0:  # TD3: a critic-only update
+            self.updates += 1
             c, m = torch.stack((critic_loss.detach(), q.detach().mean())).tolist()
             return c, self._last_actor_loss, m
 
@@ -314,6 +314,7 @@ class DDPGAgent:
         self.actor_optim.step()
 
         self._soft_update_targets()
+        self.updates += 1
         c, a, m = torch.stack(
             (critic_loss.detach(), actor_loss.detach(), q.detach().mean())
         ).tolist()
