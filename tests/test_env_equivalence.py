@@ -18,6 +18,12 @@ speed set instead of derived from the distance), so opponent positions drift apa
 another sector in the third), and nothing in the ego's own state differs before. Every later
 speed-up (one observation buffer, fewer numpy calls in the sensors and the neighbours) is
 checked against that recording, exactly.
+
+Re-recorded a second time, deliberately, on 2026-12-18, when the traffic generator stopped
+leaving vehicles pending (:mod:`drl_safety.world.traffic`: every initial vehicle departs at
+the first step at its safe speed, front to back, and the inflow queues at most one vehicle per
+entry lane): the traffic itself differs from the first step, so every case with traffic
+changed. The empty-road case still matches the old recording exactly.
 """
 
 from __future__ import annotations

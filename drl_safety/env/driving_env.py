@@ -280,11 +280,11 @@ class SumoDrivingEnv(gym.Env[Obs, NDArray[np.float32]]):
         cfg = self.config
         coord = self._place_ego(start, rng)
         self._traffic_gen = None
+        for ev in cfg.events:  # first: the generated traffic yields to the scripted vehicles
+            ev.reset(self.sim, rng)
         if cfg.traffic is not None:
             self._traffic_gen = TrafficGenerator(cfg.traffic, self.road, self.route)
             self._traffic_gen.populate(self.sim, rng, coord)
-        for ev in cfg.events:
-            ev.reset(self.sim, rng)
         self._steps = 0
         self._distance = 0.0
         self._stall_steps = 0
@@ -296,9 +296,12 @@ class SumoDrivingEnv(gym.Env[Obs, NDArray[np.float32]]):
         lp = self.lane_ref.project(self.state.x, self.state.y)
         self._coord = self.road.route_coordinate(self.route, lp.lane, lp.s)
         self.sim.step()
+        inserted = self._traffic_gen.drop_uninserted(self.sim) if self._traffic_gen else 0
         frame = self._measure(first=True)
         reward, terms = self._reward(frame)
-        return self._observe(frame), self._info(frame, reward, terms, None, None)
+        info = self._info(frame, reward, terms, None, None)
+        info["n_traffic_inserted"] = inserted
+        return self._observe(frame), info
 
     def _episode_start(self, options: dict[str, Any] | None) -> EgoStart:
         """The constructor's start with this episode's ``options`` applied."""

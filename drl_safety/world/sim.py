@@ -614,6 +614,14 @@ class Sim:
         """Ids of all vehicles in the simulation (the ego included)."""
         return tuple(libsumo.vehicle.getIDList())
 
+    def pending_vehicle_ids(self) -> tuple[str, ...]:
+        """Ids of the vehicles added but not yet inserted (their place was taken)."""
+        return tuple(libsumo.simulation.getPendingVehicles())
+
+    def remove_vehicle(self, veh_id: str) -> None:
+        """Remove a vehicle, inserted or still pending."""
+        libsumo.vehicle.remove(veh_id)
+
     def has_vehicle(self, veh_id: str) -> bool:
         """Whether ``veh_id`` is currently in the simulation."""
         return veh_id in libsumo.vehicle.getIDList()

@@ -3,6 +3,18 @@
 The vehicles are driven by SUMO's own car-following (``car_follow_model``, passed to SUMO as
 ``--carfollow.model``) and lane-change models. On a closed loop they circulate for ever; on an
 open road an inflow at the route start keeps the density (flow = density x mean speed).
+
+No vehicle appears from nowhere. SUMO keeps a vehicle it cannot insert (its place taken, or
+no safe speed there) pending and inserts it later, wherever its place frees up; for the
+initial vehicles that is anywhere along the route, in the middle of the traffic and beside the
+ego, which SUMO sees in one lane only (until 2026-12-18 the initial vehicles departed at their
+desired speed, so in dense scenarios most of them, up to 430 of 460 on ``highway_dense``, were
+pending and materialised during the episode, causing the side-swipes of a straddling ego that
+the attribution called the other car's). So the initial vehicles depart at the highest speed
+that is safe where they are (SUMO's ``departSpeed="max"``), those SUMO still cannot insert at
+the first step are removed (:meth:`TrafficGenerator.drop_uninserted`; the env reports the
+count inserted as ``info["n_traffic_inserted"]``), and the inflow queues at most one vehicle
+per entry lane.
 """
 
 from __future__ import annotations
@@ -78,7 +90,7 @@ class TrafficSpec(Config):
 
     def sumo_args(self) -> list[str]:
         """SUMO command-line options this traffic needs."""
-        return ["--carfollow.model", self.car_follow_model]
+        return ["--carfollow.model", self.car_follow_model, "--eager-insert", "true"]
 
 
 class TrafficGenerator:
@@ -91,6 +103,8 @@ class TrafficGenerator:
         self._n = 0
         self._inflow_acc = 0.0
         self._routes: dict[str, str] = {}
+        self._initial: list[str] = []
+        self._queued: list[str] = []  # inflow vehicles SUMO has not inserted yet
 
     def _route_from(self, sim: Sim, edge_pos: int) -> str:
         edges = list(self.route.edges)
@@ -108,7 +122,10 @@ class TrafficGenerator:
         return rid
 
     def populate(self, sim: Sim, rng: np.random.Generator, ego_coord: float) -> int:
-        """Insert the initial vehicles; returns how many were added."""
+        """Add the initial vehicles (inserted at the next step); returns how many were added.
+
+        Call :meth:`drop_uninserted` after that step.
+        """
         spec = self.spec
         lc = 1.0 * spec.lc_eagerness
         for vt in spec.vtypes:
@@ -149,12 +166,31 @@ class TrafficGenerator:
                     slots.append((k, lane, float(pos)))
         n = min(n, len(slots))
         chosen = rng.choice(len(slots), size=n, replace=False) if n else np.zeros(0, int)
-        for idx in sorted(int(i) for i in chosen):
+        self._initial = []
+        # front to back: each vehicle departs at the speed safe behind the ones already in
+        # (back to front, the one behind would already drive too fast for the one ahead)
+        for idx in sorted((int(i) for i in chosen), reverse=True):
             k, lane, pos = slots[idx]
             # SUMO's lane index of the k-th car lane (sidewalks and bike lanes are not slots)
             sumo_lane = self.road.lanes[self.road.edge_lanes[edges[k]][lane]].sumo_index
-            self._add(sim, rng, k, sumo_lane, pos, depart_speed="desired")
+            self._initial.append(self._add(sim, rng, k, sumo_lane, pos, depart_speed="max"))
         return n
+
+    def drop_uninserted(self, sim: Sim) -> int:
+        """Remove the initial vehicles SUMO did not insert at the first step; how many were.
+
+        Left pending they would appear later at their place on the route, beside whatever
+        moved there in the meantime.
+        """
+        pending = set(sim.pending_vehicle_ids())
+        kept = []
+        for veh in self._initial:
+            if veh in pending:
+                sim.remove_vehicle(veh)
+            else:
+                kept.append(veh)
+        self._initial = kept
+        return len(kept)
 
     def _add(
         self,
@@ -164,10 +200,11 @@ class TrafficGenerator:
         lane: int | str,
         pos: float | str,
         depart_speed: float | str,
-    ) -> None:
+    ) -> str:
         vt = self.spec.vtypes[int(rng.choice(len(self._p), p=self._p))]
+        veh_id = f"opp{self._n}"
         sim.add_vehicle(
-            f"opp{self._n}",
+            veh_id,
             self._route_from(sim, edge_pos),
             type_id=f"opp_{vt.name}",
             depart_lane=lane,
@@ -175,16 +212,25 @@ class TrafficGenerator:
             depart_speed=depart_speed,
         )
         self._n += 1
+        return veh_id
 
     def step(self, sim: Sim, rng: np.random.Generator, dt: float) -> None:
-        """Open roads: Poisson-free deterministic inflow keeping the density at the entry."""
+        """Open roads: Poisson-free deterministic inflow keeping the density at the entry.
+
+        While the entry is full the vehicles due wait: at most one per entry lane is queued
+        at SUMO and the count due is capped at that, so a saturated entry builds no backlog
+        that would pour in later.
+        """
         if self.route.closed or not self.spec.inflow or self.spec.count is not None:
             return
         e0 = self.route.edges[0]
         lanes = self.road.edge_lanes[e0]
         v = self.road.lanes[lanes[0]].speed * self.spec.speed_factor_mean
         rate = self.spec.density_veh_per_km_lane / 1000.0 * v * len(lanes)  # [veh/s]
-        self._inflow_acc += rate * dt
-        while self._inflow_acc >= 1.0:
+        if self._queued:
+            pending = set(sim.pending_vehicle_ids())
+            self._queued = [veh for veh in self._queued if veh in pending]
+        self._inflow_acc = min(self._inflow_acc + rate * dt, float(len(lanes)))
+        while self._inflow_acc >= 1.0 and len(self._queued) < len(lanes):
             self._inflow_acc -= 1.0
-            self._add(sim, rng, 0, "random", "base", depart_speed="desired")
+            self._queued.append(self._add(sim, rng, 0, "random", "base", depart_speed="max"))
