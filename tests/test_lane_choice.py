@@ -178,7 +178,9 @@ def test_the_grid_queue_behind_a_red_stays_on_its_carriageway(
     if name == "tracking+shield":  # reproduce the bug first
         blind, blind_trace = run(WithoutLaneChoice(make_controller(name)))
         assert _changes_into_no_lane(blind_trace, 2) > 0
-        assert blind["termination"] in ("off_road", "backwards"), blind
+        # and the episode ends badly: off the road, backwards, or (since the traffic's
+        # vehicles all depart at the first step) in a car on the lane it should not be in
+        assert blind["termination"] in ("off_road", "backwards", "collision"), blind
     record, trace = run(make_controller(name))
     assert _changes_into_no_lane(trace, 2) == 0
     assert record["termination"] not in ("off_road", "backwards"), record
