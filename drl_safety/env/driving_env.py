@@ -279,12 +279,13 @@ class SumoDrivingEnv(gym.Env[Obs, NDArray[np.float32]]):
         """Place the ego and the traffic in the started simulation; the first observation."""
         cfg = self.config
         coord = self._place_ego(start, rng)
+        assert self.state is not None
         self._traffic_gen = None
         for ev in cfg.events:  # first: the generated traffic yields to the scripted vehicles
             ev.reset(self.sim, rng)
         if cfg.traffic is not None:
             self._traffic_gen = TrafficGenerator(cfg.traffic, self.road, self.route)
-            self._traffic_gen.populate(self.sim, rng, coord)
+            self._traffic_gen.populate(self.sim, rng, coord, self.state.speed)
         self._steps = 0
         self._distance = 0.0
         self._stall_steps = 0
@@ -292,7 +293,6 @@ class SumoDrivingEnv(gym.Env[Obs, NDArray[np.float32]]):
         self._seg_hint = -1
         self._lane_point = None
         self._history.clear()
-        assert self.state is not None
         lp = self.lane_ref.project(self.state.x, self.state.y)
         self._coord = self.road.route_coordinate(self.route, lp.lane, lp.s)
         self.sim.step()

@@ -86,6 +86,16 @@ class TrafficSpec(Config):
     clear_zone_m: float = param(
         20.0, ge=0.0, unit="m", help="no opponent this close (route distance) to the ego start"
     )
+    clear_headway_s: float = param(
+        1.0,
+        ge=0.0,
+        unit="s",
+        help="ahead of the ego start, no opponent within this headway plus the stopping"
+        " distance at the ego's start speed (braking at clear_decel_mps2)",
+    )
+    clear_decel_mps2: float = param(
+        4.5, gt=0.0, unit="m/s^2", help="braking of that stopping distance (SUMO's car decel)"
+    )
     inflow: bool = param(True, help="open roads: keep inserting vehicles at the route start")
 
     def sumo_args(self) -> list[str]:
@@ -121,10 +131,27 @@ class TrafficGenerator:
             self._routes[key] = rid
         return rid
 
-    def populate(self, sim: Sim, rng: np.random.Generator, ego_coord: float) -> int:
+    def clear_ahead_m(self, ego_speed: float) -> float:
+        """Route distance ahead of the ego start kept free of opponents [m].
+
+        At least ``clear_zone_m``; more where the ego, at its start speed, needs more to stop
+        behind a standing car at ``clear_decel_mps2`` after ``clear_headway_s``: the initial
+        vehicles depart at the speed safe behind their leaders, which may be a standstill,
+        and a start that no brake can save is no test of a driver.
+        """
+        spec = self.spec
+        v = max(ego_speed, 0.0)
+        stop_m = v * spec.clear_headway_s + v * v / (2.0 * spec.clear_decel_mps2)
+        return max(spec.clear_zone_m, stop_m)
+
+    def populate(
+        self, sim: Sim, rng: np.random.Generator, ego_coord: float, ego_speed: float = 0.0
+    ) -> int:
         """Add the initial vehicles (inserted at the next step); returns how many were added.
 
-        Call :meth:`drop_uninserted` after that step.
+        No vehicle within ``clear_zone_m`` behind the ego start ``ego_coord`` (route
+        coordinate) or within :meth:`clear_ahead_m` ahead of it. Call :meth:`drop_uninserted`
+        after that step.
         """
         spec = self.spec
         lc = 1.0 * spec.lc_eagerness
@@ -152,15 +179,15 @@ class TrafficGenerator:
         lane_km = sum(n * ln for n, ln in zip(lane_counts, lengths, strict=True)) / 1000.0
         n = spec.count if spec.count is not None else round(spec.density_veh_per_km_lane * lane_km)
         # candidate slots: every (edge, lane) at spacing >= 8 m, sampled without replacement
+        ahead_m = self.clear_ahead_m(ego_speed)
         slots = []
         for k, (e, nl, ln) in enumerate(zip(edges, lane_counts, lengths, strict=True)):
             start = self.route.edge_start[e]
             for pos in np.arange(6.0, ln - 6.0, 8.0):
-                coord = start + pos
-                d = abs(coord - ego_coord)
-                if self.route.closed:
-                    d = min(d, self.route.length - d)
-                if d < spec.clear_zone_m:
+                d = start + pos - ego_coord  # ahead of the ego start positive
+                if self.route.closed:  # the shorter way round, ahead or behind
+                    d = (d + 0.5 * self.route.length) % self.route.length - 0.5 * self.route.length
+                if -spec.clear_zone_m < d < ahead_m:
                     continue
                 for lane in range(nl):
                     slots.append((k, lane, float(pos)))
