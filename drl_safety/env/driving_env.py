@@ -34,6 +34,7 @@ from drl_safety.env.config import REWARDS, EnvConfig
 from drl_safety.env.lanes import LaneChoices, PathAhead, TurnAhead
 from drl_safety.env.lookahead import CurvatureAhead
 from drl_safety.env.placement import EgoPlacer
+from drl_safety.env.rangefinder import FanRangefinders
 from drl_safety.env.rewards import REWARD_SCALE, lane_limit_terms
 from drl_safety.env.route import LaneReference, start_lane
 from drl_safety.env.sensors import (
@@ -47,7 +48,6 @@ from drl_safety.env.sensors import (
     SIGNAL_STATE_KEY,
     TURN_AHEAD_KEY,
     opponent_sectors,
-    rangefinders,
 )
 from drl_safety.env.signals import RedLightWatch, SignalAhead, nearest_signal, signal_obs
 from drl_safety.env.spaces import observation_space
@@ -184,6 +184,7 @@ class SumoDrivingEnv(gym.Env[Obs, NDArray[np.float32]]):
         # degrees are track rays too); the track and focus values are picked back by index
         self._ray_unique, self._ray_pick = np.unique(self._ray_angles, return_inverse=True)
         self._range = self.sensor_cfg.range_m
+        self._rangefinders = FanRangefinders(self.road, self._ray_unique, self._range)
         self.sim = Sim(context_range_m=self._range)
         self._traffic_gen: TrafficGenerator | None = None
         self.state: VehicleState | None = None
@@ -761,9 +762,7 @@ class SumoDrivingEnv(gym.Env[Obs, NDArray[np.float32]]):
         # one fresh float32 buffer a step; every key is a view of its own part of it
         buf = np.empty(n_track + 55, np.float32)
         if frame.on_road:
-            seg_a, seg_d = self.road.boundary_segments(x, y, self._range)
-            dist = rangefinders(x, y, h, self._ray_unique, seg_a, seg_d, self._range)
-            buf[: n_track + 5] = dist[self._ray_pick]
+            buf[: n_track + 5] = self._rangefinders(x, y, h)[self._ray_pick]
         else:
             buf[: n_track + 5] = -1.0
         sectors, _ = opponent_sectors(x, y, h, frame.neighbours.xy, self._range)
