@@ -33,6 +33,7 @@ from drl_safety.env.attribution import HISTORY_S, Attribution, RelState, classif
 from drl_safety.env.config import REWARDS, EnvConfig
 from drl_safety.env.lanes import LaneChoices, PathAhead, TurnAhead
 from drl_safety.env.lookahead import CurvatureAhead
+from drl_safety.env.obs_buffer import ObsBuffer
 from drl_safety.env.placement import EgoPlacer
 from drl_safety.env.rangefinder import FanRangefinders
 from drl_safety.env.rewards import REWARD_SCALE, lane_limit_terms
@@ -185,6 +186,7 @@ class SumoDrivingEnv(gym.Env[Obs, NDArray[np.float32]]):
         self._ray_unique, self._ray_pick = np.unique(self._ray_angles, return_inverse=True)
         self._range = self.sensor_cfg.range_m
         self._rangefinders = FanRangefinders(self.road, self._ray_unique, self._range)
+        self._obs_layout = ObsBuffer(self._track_angles.shape[0])
         self.sim = Sim(context_range_m=self._range)
         self._traffic_gen: TrafficGenerator | None = None
         self.state: VehicleState | None = None
@@ -754,63 +756,41 @@ class SumoDrivingEnv(gym.Env[Obs, NDArray[np.float32]]):
 
     # ----------------------------------------------------------------------------- judge
     def _observe(self, frame: StepFrame) -> Obs:
-        """The TORCS/SCR sensors and the lane observations of the frame."""
+        """The TORCS/SCR sensors and the lane observations of the frame.
+
+        One fresh float32 buffer a step (drl_safety.env.obs_buffer), filled in a few calls;
+        every key is a view of its own part of it.
+        """
         st = self.state
         assert st is not None
         x, y, h = st.x, st.y, st.psi
-        n_track = self._track_angles.shape[0]
-        # one fresh float32 buffer a step; every key is a view of its own part of it
-        buf = np.empty(n_track + 55, np.float32)
+        lay = self._obs_layout
+        buf = lay.new()
         if frame.on_road:
-            buf[: n_track + 5] = self._rangefinders(x, y, h)[self._ray_pick]
+            buf[lay.rays] = self._rangefinders(x, y, h)[self._ray_pick]
         else:
-            buf[: n_track + 5] = -1.0
-        sectors, _ = opponent_sectors(x, y, h, frame.neighbours.xy, self._range)
-        k = n_track + 5
-        buf[k : k + 36] = sectors
-        lane, lane_err = frame.lane, frame.lane_err
-        buf[k + 36 : k + 40] = st.wheel_speeds
-        buf[k + 40 : k + 50] = (
-            lane_err,
-            frame.track_pos,
-            st.vx,
-            st.vy,
-            st.rpm,
-            frame.lane_point.lateral,
-            lane_err,
-            lane.width,
-            lane.speed,
-            frame.safe_speed,
+            buf[lay.rays] = -1.0
+        buf[lay.opponents] = opponent_sectors(x, y, h, frame.neighbours.xy, self._range)[0]
+        lane, lane_err, lp = frame.lane, frame.lane_err, frame.lane_point
+        values = [*st.wheel_speeds, lane_err, frame.track_pos, st.vx, st.vy, st.rpm]
+        values += (lp.lateral, lane_err, lane.width, lane.speed, frame.safe_speed)
+        values.append(st.vx / lane.speed if lane.speed > 0.0 else 0.0)  # speedRatio
+        values += self.curvature_ahead.values(self._coord or 0.0, lane.index)
+        values += self.path_ahead.values(lp, x, y, h)
+        buf[lay.values] = values
+        np.multiply(
+            buf[lay.curvature], np.float32(st.vx * st.vx / self._grip), out=buf[lay.lat_accel]
         )
-        curvature = self.curvature_ahead.at(self._coord or 0.0, lane.index).astype(np.float32)
-        obs = {
-            "angle": buf[k + 40 : k + 41],
-            "trackPos": buf[k + 41 : k + 42],
-            "speedX": buf[k + 42 : k + 43],
-            "speedY": buf[k + 43 : k + 44],
-            "rpm": buf[k + 44 : k + 45],
-            "wheelSpinVel": buf[k + 36 : k + 40],
-            "track": buf[:n_track],
-            "focus": buf[n_track:k],
-            "opponents": buf[k : k + 36],
-            "laneOffset": buf[k + 45 : k + 46],
-            "laneHeadingError": buf[k + 46 : k + 47],
-            "laneWidth": buf[k + 47 : k + 48],
-            "speedLimit": buf[k + 48 : k + 49],
-            "sumoSafeSpeed": buf[k + 49 : k + 50],
-            "curvatureAhead": curvature,
-            "speedRatio": np.array([st.vx / lane.speed if lane.speed > 0.0 else 0.0], np.float32),
-            "latAccelAhead": curvature * np.float32(st.vx * st.vx / self._grip),
-            NEIGHBOURS_KEY: (
-                frame.neighbours_obs
-                if frame.neighbours_obs is not None
-                else np.zeros(NEIGHBOURS_SHAPE, np.float32)
-            ),
-        }
+        obs = lay.views(buf)
+        obs[NEIGHBOURS_KEY] = (
+            frame.neighbours_obs
+            if frame.neighbours_obs is not None
+            else np.zeros(NEIGHBOURS_SHAPE, np.float32)
+        )
         obs[SIGNAL_DISTANCE_KEY], obs[SIGNAL_STATE_KEY] = signal_obs(frame.signal)
-        obs[LANE_CHOICE_KEY] = self.lane_choices(frame.lane_point.lane)
-        obs[TURN_AHEAD_KEY] = self.turn_ahead(frame.lane_point)
-        obs[PATH_AHEAD_KEY] = self.path_ahead(frame.lane_point, x, y, h)
+        obs[LANE_CHOICE_KEY] = self.lane_choices(lp.lane)
+        obs[TURN_AHEAD_KEY] = self.turn_ahead(lp)
+        obs[PATH_AHEAD_KEY] = lay.path(buf)
         self.last_obs = obs
         return obs
 

@@ -34,8 +34,8 @@ else from the nearest lane of its edge that does, then the lane that path leads 
 from an internal lane its next part, then its target lane), sampled at
 :data:`~drl_safety.env.sensors.PATH_AHEAD_M` metres of path ahead of the ego's projection, in
 the ego frame (x forward, y left, from the car's centre). Past the route's end the last
-segment is continued straight. The polyline is cached per lane; a step costs two ``interp``
-calls of eight points and a rotation.
+segment is continued straight. The polyline is cached per lane; a step costs sixteen
+interpolations and eight rotations in plain floats (bit for bit ``np.interp``'s).
 """
 
 from __future__ import annotations
@@ -48,7 +48,7 @@ import sumolib
 from numpy.typing import NDArray
 
 from drl_safety.env.sensors import LANE_CHOICE_FIELDS, PATH_AHEAD_M, TURN_RANGE_M
-from drl_safety.world.geometry import wrap_angle
+from drl_safety.world.geometry import interp_at, wrap_angle
 from drl_safety.world.road import LanePoint, Road, Route, via_chain
 
 
@@ -168,25 +168,36 @@ class PathAhead:
         self.road = road
         self.route = route
         self.ahead_m = np.asarray(ahead_m, dtype=np.float64)
+        self._ahead = self.ahead_m.tolist()
         self._next = {e: route.edges[i + 1] for i, e in enumerate(route.edges[:-1])}
         if route.closed:
             self._next[route.edges[-1]] = route.edges[0]
-        self._paths: dict[int, tuple[NDArray[np.float64], NDArray[np.float64]]] = {}
+        self._paths: dict[int, tuple[list[float], list[float], list[float]]] = {}
 
     def __call__(self, lp: LanePoint, x: float, y: float, psi: float) -> NDArray[np.float32]:
         """The key's values for the reference lane point ``lp`` of the ego at ``(x, y)`` with
         heading ``psi`` [rad] (a fresh (n, 2) array)."""
+        out = np.empty((len(self._ahead), 2), np.float32)
+        out.ravel()[:] = self.values(lp, x, y, psi)
+        return out
+
+    def values(self, lp: LanePoint, x: float, y: float, psi: float) -> list[float]:
+        """:meth:`__call__`'s values, row by row (x forward, y left of each point), as floats.
+
+        Plain floats: for eight points, the numpy calls' overhead was most of the cost; each
+        value is computed as ``np.interp`` and the rotation computed it (the same roundings).
+        """
         path = self._paths.get(lp.lane)
         if path is None:
             path = self._paths[lp.lane] = self._build(lp.lane)
-        arc, xy = path
-        where = lp.s + self.ahead_m
-        px = np.interp(where, arc, xy[:, 0]) - x
-        py = np.interp(where, arc, xy[:, 1]) - y
+        arc, px, py = path
         c, s = math.cos(psi), math.sin(psi)
-        out = np.empty((len(where), 2), np.float32)
-        out[:, 0] = c * px + s * py
-        out[:, 1] = c * py - s * px
+        out: list[float] = []
+        for a in self._ahead:
+            where = lp.s + a
+            dx = interp_at(where, arc, px) - x
+            dy = interp_at(where, arc, py) - y
+            out += (c * dx + s * dy, c * dy - s * dx)
         return out
 
     def _shape(self, lane_id: str) -> list[tuple[float, float]]:
@@ -229,8 +240,9 @@ class PathAhead:
         c = min(conns, key=lambda c: abs(c.getToLane().getIndex() - here))
         return [*via_chain(net, c), c.getToLane().getID()]
 
-    def _build(self, lane: int) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-        """Arc lengths and points of lane ``lane``'s path, continued (module docstring)."""
+    def _build(self, lane: int) -> tuple[list[float], list[float], list[float]]:
+        """Arc lengths and points (x, y) of lane ``lane``'s path, continued (module
+        docstring)."""
         pts = self._shape(self.road.lanes[lane].lane_id)
         arc = [0.0]
         for p, q in itertools.pairwise(pts):
@@ -258,7 +270,7 @@ class PathAhead:
         ux, uy = ((x1 - x0) / d, (y1 - y0) / d) if d > 1e-9 else (1.0, 0.0)
         pts.append((x1 + ux * 1e3, y1 + uy * 1e3))
         arc.append(arc[-1] + 1e3)
-        return np.asarray(arc, np.float64), np.asarray(pts, np.float64)
+        return arc, [p[0] for p in pts], [p[1] for p in pts]
 
 
 __all__ = ["LaneChoices", "PathAhead", "TurnAhead"]

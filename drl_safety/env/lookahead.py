@@ -19,6 +19,7 @@ import math
 import numpy as np
 from numpy.typing import NDArray
 
+from drl_safety.world.geometry import interp_at
 from drl_safety.world.road import Road, Route
 
 CURVATURE_AHEAD_M: tuple[float, ...] = (0.0, 25.0, 50.0, 100.0, 150.0)
@@ -77,19 +78,30 @@ class CurvatureAhead:
     def __init__(self, road: Road, route: Route, ahead_m: tuple[float, ...] = CURVATURE_AHEAD_M):
         self.road, self.route = road, route
         self.ahead_m = np.asarray(ahead_m, dtype=float)
-        self._profiles: dict[int, tuple[NDArray[np.float64], NDArray[np.float64]]] = {}
+        self._ahead = self.ahead_m.tolist()
+        self._profiles: dict[int, tuple[list[float], list[float]]] = {}
 
     def at(self, coord: float, lane_index: int) -> NDArray[np.float64]:
         """Curvature [1/m] at ``coord + ahead_m`` on lane index ``lane_index`` of the route."""
+        return np.array(self.values(coord, lane_index))
+
+    def values(self, coord: float, lane_index: int) -> list[float]:
+        """:meth:`at` as floats: for five points, plain floats are several times cheaper than
+        the numpy calls, and give the same numbers (``%`` is ``np.mod``, ``interp_at`` is
+        ``np.interp``)."""
         profile = self._profiles.get(lane_index)
         if profile is None:
-            profile = curvature_profile(self.road, self.route, lane_index)
-            self._profiles[lane_index] = profile
-        coords, kappa = profile
-        where = coord + self.ahead_m
-        if self.route.closed:
-            where = np.mod(where, self.route.length)
-        return np.interp(where, coords, kappa)
+            coords, kappa = curvature_profile(self.road, self.route, lane_index)
+            profile = self._profiles[lane_index] = (coords.tolist(), kappa.tolist())
+        coords_l, kappa_l = profile
+        length = self.route.length if self.route.closed else None
+        out: list[float] = []
+        for a in self._ahead:
+            where = coord + a
+            if length is not None:
+                where %= length
+            out.append(interp_at(where, coords_l, kappa_l))
+        return out
 
 
 __all__ = ["CURVATURE_AHEAD_M", "CurvatureAhead", "curvature_profile"]

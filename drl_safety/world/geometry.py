@@ -5,6 +5,7 @@ All angles are radians, counter-clockwise, 0 = +x. Points are ``(x, y)`` in metr
 
 from __future__ import annotations
 
+import bisect
 import math
 
 import numpy as np
@@ -23,6 +24,34 @@ def wrap_angle(a: float) -> float:
 def wrap_angles(a: FloatArray) -> FloatArray:
     """Vectorised :func:`wrap_angle`."""
     return np.mod(a + math.pi, TWO_PI) - math.pi
+
+
+def interp_at(x: float, xp: list[float], fp: list[float]) -> float:
+    """``numpy.interp(x, xp, fp)`` for one ``x``, on lists, bit for bit (``xp`` increasing,
+    at least two knots).
+
+    The same arithmetic as numpy's compiled loop (the slope of the bracketing interval times
+    the distance from its left knot, plus the left value; a knot's own value at a knot; the
+    end values outside), in plain floats: for a few points, several times cheaper than the
+    call.
+    """
+    if x != x:
+        return x  # NaN stays NaN
+    j = bisect.bisect_right(xp, x) - 1
+    if j < 0:
+        return fp[0]
+    if j >= len(xp) - 1:
+        return fp[-1]
+    x0 = xp[j]
+    if x0 == x:
+        return fp[j]
+    slope = (fp[j + 1] - fp[j]) / (xp[j + 1] - x0)
+    value = slope * (x - x0) + fp[j]
+    if value != value:  # NaN one way (infinite values): numpy tries the other
+        value = slope * (x - xp[j + 1]) + fp[j + 1]
+        if value != value and fp[j] == fp[j + 1]:
+            value = fp[j]
+    return value
 
 
 def ray_cast(
