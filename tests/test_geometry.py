@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 from drl_safety.world.geometry import (
+    interp_at,
     ray_cast,
     rect_corners,
     rect_distances,
@@ -79,3 +80,29 @@ def test_rotated_rectangle_overlap_needs_all_axes() -> None:
     assert opp[0, :, 0].min() < 2.0 and opp[0, :, 1].min() < 1.0  # bounding boxes overlap
     assert not rects_overlap(ego, opp)[0]
     assert rect_distances(ego, opp)[0] == pytest.approx(0.6 - 0.25, abs=1e-9)
+
+
+def test_interp_at_is_numpys_interp_bit_for_bit() -> None:
+    """Knots, ends, repeated knots, infinite values and NaN, on random polylines."""
+    rng = np.random.default_rng(3)
+    for trial in range(300):
+        n = int(rng.integers(2, 200))
+        xp = np.cumsum(rng.uniform(0.0, 5.0, n)) - 50.0
+        if trial % 5 == 0:
+            xp = np.round(xp)  # repeated knots
+        fp = rng.normal(0.0, 100.0, n)
+        if trial % 7 == 0:
+            fp[rng.integers(0, n)] = np.inf
+        x = np.concatenate(
+            [rng.uniform(xp[0] - 10, xp[-1] + 10, 40), xp[rng.integers(0, n, 5)], [np.nan]]
+        )
+        want = np.interp(x, xp, fp)
+        got = np.array([interp_at(v, xp.tolist(), fp.tolist()) for v in x.tolist()])
+        np.testing.assert_array_equal(got, want)
+
+
+def test_interp_at_hand_values() -> None:
+    xp, fp = [0.0, 2.0, 4.0], [1.0, 5.0, -3.0]
+    assert [interp_at(v, xp, fp) for v in (-1.0, 0.0, 1.0, 2.0, 3.0, 4.0, 9.0)] == [
+        1.0, 1.0, 3.0, 5.0, 1.0, -3.0, -3.0
+    ]  # fmt: skip

@@ -121,6 +121,24 @@ def test_opponent_sectors_few_and_many_give_the_same_nearest(n: int) -> None:
         assert sectors[i] == pytest.approx(inside.min() if inside.size else 200.0)
 
 
+@pytest.mark.parametrize("n", [1, 7, 64])
+def test_opponent_sectors_plain_floats_equal_the_arrays_bit_for_bit(n: int, monkeypatch) -> None:
+    """Up to FEW_OPPONENTS the sectors are found in plain floats (math.atan2, math.floor):
+    the same sectors and distances as the array path."""
+    from drl_safety.env import sensors
+
+    rng = np.random.default_rng(n)
+    for _ in range(40):
+        opp = rng.uniform(-250.0, 250.0, (n, 2))
+        x, y, h = *rng.uniform(-10.0, 10.0, 2), rng.uniform(-4.0, 4.0)
+        few = opponent_sectors(x, y, h, opp)
+        monkeypatch.setattr(sensors, "FEW_OPPONENTS", 0)
+        many = opponent_sectors(x, y, h, opp)
+        monkeypatch.setattr(sensors, "FEW_OPPONENTS", 64)
+        np.testing.assert_array_equal(few[0], many[0])
+        np.testing.assert_array_equal(few[1], many[1])
+
+
 def test_sensor_config_errors() -> None:
     with pytest.raises(ConfigError, match="track_preset"):
         SensorConfig(track_preset="torcs_99")

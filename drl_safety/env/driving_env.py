@@ -31,6 +31,7 @@ from numpy.typing import NDArray
 
 from drl_safety.env.attribution import HISTORY_S, Attribution, RelState, classify
 from drl_safety.env.config import REWARDS, EnvConfig
+from drl_safety.env.gaps import parallel_gaps
 from drl_safety.env.lanes import LaneChoices, PathAhead, TurnAhead
 from drl_safety.env.lookahead import CurvatureAhead
 from drl_safety.env.obs_buffer import ObsBuffer
@@ -926,23 +927,16 @@ class SumoDrivingEnv(gym.Env[Obs, NDArray[np.float32]]):
         """Min footprint gap [m], min time-to-collision [s], whether the ego collided, and the
         index in ``nb`` of the vehicle whose footprint overlaps the ego's (nearest; -1: none).
 
-        Gaps use the ego-frame separation of the two footprints, exact for parallel vehicles;
-        pairs closer than ``CONTACT_CHECK_M`` get the exact oriented-rectangle (SAT) test and
-        distance. TTC counts vehicles in the ego's path (lateral overlap) that close in on it.
+        Gaps use the ego-frame separation of the two footprints, exact for parallel vehicles
+        (drl_safety.env.gaps, with the TTC of the vehicles in the ego's path that close in on
+        it); pairs closer than ``CONTACT_CHECK_M`` get the exact oriented-rectangle (SAT) test
+        and distance.
         """
         if nb.xy.shape[0] == 0:
             return math.inf, math.inf, self.sim.ego_collided(), -1
         p = self.params
-        c, s = math.cos(st.psi), math.sin(st.psi)
-        dx = nb.xy[:, 0] - st.x
-        dy = nb.xy[:, 1] - st.y
-        lon = c * dx + s * dy
-        lat = c * dy - s * dx
-        half_l = 0.5 * (p.length + nb.length)
-        half_w = 0.5 * (p.width + nb.width)
-        lon_gap = np.abs(lon) - half_l
-        lat_gap = np.abs(lat) - half_w
-        gaps = np.hypot(np.maximum(lon_gap, 0.0), np.maximum(lat_gap, 0.0))
+        ego = (st.x, st.y, st.psi, st.vx, p.length, p.width)
+        gaps, ttc = parallel_gaps(ego, nb.xy, nb.heading, nb.speed, nb.length, nb.width)
         collided = False
         hit = -1
         near = (gaps < CONTACT_CHECK_M).nonzero()[0]
@@ -964,14 +958,10 @@ class SumoDrivingEnv(gym.Env[Obs, NDArray[np.float32]]):
             collided = bool(overlap.any())
             if collided:
                 hits = near[overlap]
-                hit = int(hits[np.argmin(np.hypot(dx[hits], dy[hits]))])
+                dx, dy = nb.xy[hits, 0] - st.x, nb.xy[hits, 1] - st.y
+                hit = int(hits[np.argmin(np.hypot(dx, dy))])
         if not collided:
             collided = self.sim.ego_collided()
-        # relative longitudinal speed of each opponent in the ego frame
-        rel_lon = nb.speed * np.cos(nb.heading - st.psi) - st.vx
-        closing = np.where(lon > 0, -rel_lon, rel_lon)
-        ok = ((lat_gap < 0.3) & (closing > 0.05)).nonzero()[0]
-        ttc = float((np.maximum(lon_gap[ok], 0.0) / closing[ok]).min()) if ok.size else math.inf
         return float(gaps.min()), ttc, collided, hit
 
     # ----------------------------------------------------------------------------- misc

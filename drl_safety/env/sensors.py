@@ -25,6 +25,7 @@ N_SECTORS = 36
 SECTOR_WIDTH = 2.0 * math.pi / N_SECTORS  # [rad]
 SECTOR_CENTRES = -math.pi + (np.arange(N_SECTORS) + 0.5) * SECTOR_WIDTH  # [rad], ego frame
 SECTOR_CENTRES.setflags(write=False)
+FEW_OPPONENTS = 64  # up to this many, opponent_sectors runs on plain floats
 
 TRACK_PRESETS: dict[str, tuple[float, ...]] = {
     # SCR manual default: -90..+90 degrees every 10 degrees
@@ -221,14 +222,19 @@ def opponent_sectors(
     dy = opp_xy[:, 1] - y
     dist = np.hypot(dx, dy)
     c, s = math.cos(heading), math.sin(heading)
-    phi = np.arctan2(-s * dx + c * dy, c * dx + s * dy)  # ego-frame angle
-    sector = np.floor((phi + math.pi) / SECTOR_WIDTH).astype(np.intp) % N_SECTORS
-    if sector.shape[0] > 64:
+    if dx.shape[0] > FEW_OPPONENTS:
+        phi = np.arctan2(-s * dx + c * dy, c * dx + s * dy)  # ego-frame angle
+        sector = np.floor((phi + math.pi) / SECTOR_WIDTH).astype(np.intp) % N_SECTORS
         out = np.full(N_SECTORS, range_m)
         np.minimum.at(out, sector, np.minimum(dist, range_m))
         return out, dist
-    best = [float(range_m)] * N_SECTORS  # a few opponents: a plain loop beats ufunc.at
-    for k, d in zip(sector.tolist(), dist.tolist(), strict=True):
+    # a few opponents: plain floats beat a dozen numpy calls (math.atan2 and math.floor give
+    # np.arctan2's and np.floor's values), and a loop beats ufunc.at
+    best = [float(range_m)] * N_SECTORS
+    pi, width = math.pi, SECTOR_WIDTH
+    for ox, oy, d in zip(dx.tolist(), dy.tolist(), dist.tolist(), strict=True):
+        angle = math.atan2(-s * ox + c * oy, c * ox + s * oy)
+        k = math.floor((angle + pi) / width) % N_SECTORS
         if d < best[k]:
             best[k] = d
     return np.array(best), dist
