@@ -35,6 +35,11 @@ HINT_EDGE_MARGIN_M = 0.3  # the projection fast path is not used this close to a
 ON_LANE_MARGIN_M = 0.05
 KINK_RAD = math.radians(10.0)  # a lane centreline turning more at a vertex has a kink there
 KINK_BLEND_M = 4.0  # the heading turns linearly over this length [m] centred on a kink
+BOUNDARY_HEADING_BUCKETS = 16  # heading buckets of boundary_segments_toward (per turn)
+CONE_MARGIN_RAD = 1e-3  # its cones are widened by this much on both sides [rad]
+CONE_SIDE_MARGIN_M = 0.01  # and drop a segment only this far outside [m]
+MAX_CONE_RAD = 0.5 * math.pi - 0.05  # wider cones (half-angle) do not cull
+_ConeKey = tuple[int, int, int, tuple[float, float], int]  # cell x, y, bucket, spread, reach
 
 
 @dataclass(frozen=True, slots=True)
@@ -122,9 +127,10 @@ class Road:
         self._build_lanes(net)
         self._build_area(net)
         self._lane_cells: dict[tuple[int, int], NDArray[np.intp]] = {}
-        self._boundary_cells: dict[tuple[int, int], NDArray[np.intp]] = {}
-        # the cells' segments themselves (read-only: shared by every query of the cell)
-        self._boundary_arrays: dict[tuple[int, int], tuple[FloatArray, FloatArray]] = {}
+        # the cells' segments (read-only: shared by every query of the cell), by cell and reach
+        self._boundary_arrays: dict[tuple[int, int, int], tuple[FloatArray, FloatArray]] = {}
+        # and those a fan of rays can see, by cell, heading bucket, spread and reach
+        self._boundary_cones: dict[_ConeKey, tuple[FloatArray, FloatArray]] = {}
         self._mask_segments: dict[frozenset[int], tuple[NDArray[np.bool_], NDArray[np.intp]]] = {}
 
     def drivable(self, lane: sumolib.net.lane.Lane) -> bool:
@@ -542,19 +548,45 @@ class Road:
     def boundary_segments(self, x: float, y: float, reach: float) -> tuple[FloatArray, FloatArray]:
         """Boundary segments that may lie within ``reach`` [m] of ``(x, y)`` (a superset)."""
         key = (math.floor(x / BOUNDARY_CELL_M), math.floor(y / BOUNDARY_CELL_M), int(reach))
-        cand = self._boundary_cells.get(key[:2])
-        if cand is None:
+        cached = self._boundary_arrays.get(key)
+        if cached is None:
             cx = (key[0] + 0.5) * BOUNDARY_CELL_M
             cy = (key[1] + 0.5) * BOUNDARY_CELL_M
             r = reach + BOUNDARY_CELL_M * 0.7072
             dist = np.hypot(self.bnd_mid[:, 0] - cx, self.bnd_mid[:, 1] - cy) - self.bnd_half
             cand = np.flatnonzero(dist <= r)
-            self._boundary_cells[key[:2]] = cand
             a, d = self.bnd_a[cand], self.bnd_d[cand]
             a.setflags(write=False)
             d.setflags(write=False)
-            self._boundary_arrays[key[:2]] = (a, d)
-        return self._boundary_arrays[key[:2]]
+            cached = self._boundary_arrays[key] = (a, d)
+        return cached
+
+    def boundary_segments_toward(
+        self, x: float, y: float, heading: float, reach: float, spread: tuple[float, float]
+    ) -> tuple[FloatArray, FloatArray]:
+        """The segments of :meth:`boundary_segments` that a ray from ``(x, y)`` may hit when
+        its direction lies within ``spread = (lo, hi)`` [rad] of ``heading`` (a superset).
+
+        Cached per grid cell and heading bucket (1/:data:`BOUNDARY_HEADING_BUCKETS` of a
+        turn): a ray from anywhere in the cell, with any heading of the bucket, lies in a
+        cone (:func:`_cone_segments`); the segments wholly outside it are left out. A spread
+        wider than about 170 degrees with the bucket (no cone fits): all of them.
+        """
+        width = 2.0 * math.pi / BOUNDARY_HEADING_BUCKETS
+        alpha = 0.5 * (spread[1] - spread[0] + width) + CONE_MARGIN_RAD  # the cone's half-angle
+        if alpha > MAX_CONE_RAD:
+            return self.boundary_segments(x, y, reach)
+        bucket = math.floor(heading / width) % BOUNDARY_HEADING_BUCKETS
+        cell = (math.floor(x / BOUNDARY_CELL_M), math.floor(y / BOUNDARY_CELL_M))
+        key = (*cell, bucket, spread, int(reach))
+        cached = self._boundary_cones.get(key)
+        if cached is None:
+            mid = (bucket + 0.5) * width + 0.5 * (spread[0] + spread[1])
+            centre = ((cell[0] + 0.5) * BOUNDARY_CELL_M, (cell[1] + 0.5) * BOUNDARY_CELL_M)
+            seg_a, seg_d = self.boundary_segments(x, y, reach)
+            cached = _cone_segments(seg_a, seg_d, centre, BOUNDARY_CELL_M * 0.7072, mid, alpha)
+            self._boundary_cones[key] = cached
+        return cached
 
     def lane_pose(self, lane: int, s: float) -> tuple[float, float, float]:
         """Point ``(x, y)`` [m] and heading [rad] at arc length ``s`` along a lane centreline."""
@@ -818,6 +850,39 @@ def load_road(net_file: str | os.PathLike[str]) -> Road:
         raise NetworkError(f"net file not found: {str(net_file)!r}")
     st = path.stat()
     return _load_cached(str(path.resolve()), st.st_mtime_ns, st.st_size)
+
+
+def _cone_segments(
+    seg_a: FloatArray,
+    seg_d: FloatArray,
+    centre: tuple[float, float],
+    radius: float,
+    mid: float,
+    alpha: float,
+) -> tuple[FloatArray, FloatArray]:
+    """The segments a ray may hit that starts within ``radius`` of ``centre`` with a direction
+    within ``alpha`` (< 90 degrees) of ``mid`` [rad] (read-only arrays).
+
+    Every such ray lies in the cone of half-angle ``alpha`` around ``mid`` whose apex is
+    ``radius / sin(alpha)`` behind ``centre`` (the circle is inscribed in it, and the cone is
+    convex); a segment with both ends more than CONE_SIDE_MARGIN_M outside one of its sides
+    cannot be hit.
+    """
+    back = radius / math.sin(alpha)
+    apex = np.array([centre[0] - back * math.cos(mid), centre[1] - back * math.sin(mid)])
+    p0 = seg_a - apex
+    p1 = p0 + seg_d
+    keep = np.ones(seg_a.shape[0], dtype=bool)
+    for side in (-1.0, 1.0):  # the cone's right and left sides, their outward normals
+        edge = mid + side * alpha  # the side's direction [rad]
+        nx, ny = -side * math.sin(edge), side * math.cos(edge)
+        out0 = p0[:, 0] * nx + p0[:, 1] * ny > CONE_SIDE_MARGIN_M
+        out1 = p1[:, 0] * nx + p1[:, 1] * ny > CONE_SIDE_MARGIN_M
+        keep &= ~(out0 & out1)
+    a, d = seg_a[keep], seg_d[keep]
+    a.setflags(write=False)
+    d.setflags(write=False)
+    return a, d
 
 
 def _walking_areas(net: sumolib.net.Net) -> dict[str, list[Polygon]]:
