@@ -106,9 +106,9 @@ def test_opponent_sectors_geometry() -> None:
     assert empty.shape == (N_SECTORS,) and np.all(empty == 200.0)
 
 
-@pytest.mark.parametrize("n", [3, 64, 65, 300])
+@pytest.mark.parametrize("n", [3, 48, 49, 300])
 def test_opponent_sectors_few_and_many_give_the_same_nearest(n: int) -> None:
-    """The plain loop (up to 64 opponents) and ufunc.at (more) both keep, per sector, the
+    """The plain loop (up to FEW_OPPONENTS) and ufunc.at (more) both keep, per sector, the
     nearest distance capped at the range; two opponents share a sector on purpose."""
     rng = np.random.default_rng(n)
     opp = rng.uniform(-250.0, 250.0, (n, 2))
@@ -121,7 +121,7 @@ def test_opponent_sectors_few_and_many_give_the_same_nearest(n: int) -> None:
         assert sectors[i] == pytest.approx(inside.min() if inside.size else 200.0)
 
 
-@pytest.mark.parametrize("n", [1, 7, 64])
+@pytest.mark.parametrize("n", [1, 7, 48])
 def test_opponent_sectors_plain_floats_equal_the_arrays_bit_for_bit(n: int, monkeypatch) -> None:
     """Up to FEW_OPPONENTS the sectors are found in plain floats (math.atan2, math.floor):
     the same sectors and distances as the array path."""
@@ -134,7 +134,7 @@ def test_opponent_sectors_plain_floats_equal_the_arrays_bit_for_bit(n: int, monk
         few = opponent_sectors(x, y, h, opp)
         monkeypatch.setattr(sensors, "FEW_OPPONENTS", 0)
         many = opponent_sectors(x, y, h, opp)
-        monkeypatch.setattr(sensors, "FEW_OPPONENTS", 64)
+        monkeypatch.undo()
         np.testing.assert_array_equal(few[0], many[0])
         np.testing.assert_array_equal(few[1], many[1])
 

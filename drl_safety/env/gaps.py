@@ -18,7 +18,7 @@ import numpy as np
 
 from drl_safety.world.geometry import FloatArray
 
-FEW_VEHICLES = 24  # up to this many vehicles: plain floats (measured: 3-4x faster at 6)
+FEW_VEHICLES = 20  # up to this many: plain floats (2.5x faster at 6, even at about 22)
 TTC_LATERAL_SLACK_M = 0.3  # a vehicle is in the ego's path below this lateral gap [m]
 TTC_MIN_CLOSING_MPS = 0.05  # and closes in faster than this [m/s]
 

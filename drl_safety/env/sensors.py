@@ -25,7 +25,7 @@ N_SECTORS = 36
 SECTOR_WIDTH = 2.0 * math.pi / N_SECTORS  # [rad]
 SECTOR_CENTRES = -math.pi + (np.arange(N_SECTORS) + 0.5) * SECTOR_WIDTH  # [rad], ego frame
 SECTOR_CENTRES.setflags(write=False)
-FEW_OPPONENTS = 64  # up to this many, opponent_sectors runs on plain floats
+FEW_OPPONENTS = 48  # up to this many, opponent_sectors runs on plain floats (faster up to ~50)
 
 TRACK_PRESETS: dict[str, tuple[float, ...]] = {
     # SCR manual default: -90..+90 degrees every 10 degrees
