@@ -21,10 +21,11 @@ from drl_safety.world.geometry import FloatArray
 FEW_VEHICLES = 20  # up to this many: plain floats (2.5x faster at 6, even at about 22)
 TTC_LATERAL_SLACK_M = 0.3  # a vehicle is in the ego's path below this lateral gap [m]
 TTC_MIN_CLOSING_MPS = 0.05  # and closes in faster than this [m/s]
+_Ego = tuple[float, float, float, float, float, float]  # x, y, heading, vx, length, width
 
 
 def parallel_gaps(
-    ego: tuple[float, float, float, float, float, float],
+    ego: _Ego,
     xy: FloatArray,
     heading: FloatArray,
     speed: FloatArray,
@@ -36,8 +37,13 @@ def parallel_gaps(
     ``ego`` is ``(x, y, heading, vx, length, width)``; the vehicles' centres ``xy`` (M, 2),
     headings [rad], speeds [m/s] and sizes [m] are (M,) arrays.
     """
-    if xy.shape[0] > FEW_VEHICLES:
-        return _gaps_arrays(ego, xy, heading, speed, length, width)
+    cols = (xy, heading, speed, length, width)
+    return _gaps_arrays(ego, *cols) if xy.shape[0] > FEW_VEHICLES else _gaps_floats(ego, *cols)
+
+
+def _gaps_floats(ego: _Ego, *cols: FloatArray) -> tuple[FloatArray, float]:
+    """:func:`parallel_gaps` for a few vehicles, in plain floats."""
+    xy, heading, speed, length, width = cols
     x, y, psi, vx, ego_l, ego_w = ego
     c, s = math.cos(psi), math.sin(psi)
     lon_pos, lat_pos = [], []
@@ -65,15 +71,9 @@ def parallel_gaps(
     return np.hypot(lon_pos, lat_pos), ttc
 
 
-def _gaps_arrays(
-    ego: tuple[float, float, float, float, float, float],
-    xy: FloatArray,
-    heading: FloatArray,
-    speed: FloatArray,
-    length: FloatArray,
-    width: FloatArray,
-) -> tuple[FloatArray, float]:
+def _gaps_arrays(ego: _Ego, *cols: FloatArray) -> tuple[FloatArray, float]:
     """:func:`parallel_gaps` for many vehicles, on arrays."""
+    xy, heading, speed, length, width = cols
     x, y, psi, vx, ego_l, ego_w = ego
     c, s = math.cos(psi), math.sin(psi)
     dx = xy[:, 0] - x
