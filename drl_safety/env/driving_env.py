@@ -31,9 +31,12 @@ from numpy.typing import NDArray
 
 from drl_safety.env.attribution import HISTORY_S, Attribution, RelState, classify
 from drl_safety.env.config import REWARDS, EnvConfig
+from drl_safety.env.gaps import parallel_gaps
 from drl_safety.env.lanes import LaneChoices, PathAhead, TurnAhead
 from drl_safety.env.lookahead import CurvatureAhead
+from drl_safety.env.obs_buffer import ObsBuffer
 from drl_safety.env.placement import EgoPlacer
+from drl_safety.env.rangefinder import FanRangefinders
 from drl_safety.env.rewards import REWARD_SCALE, lane_limit_terms
 from drl_safety.env.route import LaneReference, start_lane
 from drl_safety.env.sensors import (
@@ -47,7 +50,6 @@ from drl_safety.env.sensors import (
     SIGNAL_STATE_KEY,
     TURN_AHEAD_KEY,
     opponent_sectors,
-    rangefinders,
 )
 from drl_safety.env.signals import RedLightWatch, SignalAhead, nearest_signal, signal_obs
 from drl_safety.env.spaces import observation_space
@@ -184,6 +186,8 @@ class SumoDrivingEnv(gym.Env[Obs, NDArray[np.float32]]):
         # degrees are track rays too); the track and focus values are picked back by index
         self._ray_unique, self._ray_pick = np.unique(self._ray_angles, return_inverse=True)
         self._range = self.sensor_cfg.range_m
+        self._rangefinders = FanRangefinders(self.road, self._ray_unique, self._range)
+        self._obs_layout = ObsBuffer(self._track_angles.shape[0])
         self.sim = Sim(context_range_m=self._range)
         self._traffic_gen: TrafficGenerator | None = None
         self.state: VehicleState | None = None
@@ -753,65 +757,41 @@ class SumoDrivingEnv(gym.Env[Obs, NDArray[np.float32]]):
 
     # ----------------------------------------------------------------------------- judge
     def _observe(self, frame: StepFrame) -> Obs:
-        """The TORCS/SCR sensors and the lane observations of the frame."""
+        """The TORCS/SCR sensors and the lane observations of the frame.
+
+        One fresh float32 buffer a step (drl_safety.env.obs_buffer), filled in a few calls;
+        every key is a view of its own part of it.
+        """
         st = self.state
         assert st is not None
         x, y, h = st.x, st.y, st.psi
-        n_track = self._track_angles.shape[0]
-        # one fresh float32 buffer a step; every key is a view of its own part of it
-        buf = np.empty(n_track + 55, np.float32)
+        lay = self._obs_layout
+        buf = lay.new()
         if frame.on_road:
-            seg_a, seg_d = self.road.boundary_segments(x, y, self._range)
-            dist = rangefinders(x, y, h, self._ray_unique, seg_a, seg_d, self._range)
-            buf[: n_track + 5] = dist[self._ray_pick]
+            buf[lay.rays] = self._rangefinders(x, y, h)[self._ray_pick]
         else:
-            buf[: n_track + 5] = -1.0
-        sectors, _ = opponent_sectors(x, y, h, frame.neighbours.xy, self._range)
-        k = n_track + 5
-        buf[k : k + 36] = sectors
-        lane, lane_err = frame.lane, frame.lane_err
-        buf[k + 36 : k + 40] = st.wheel_speeds
-        buf[k + 40 : k + 50] = (
-            lane_err,
-            frame.track_pos,
-            st.vx,
-            st.vy,
-            st.rpm,
-            frame.lane_point.lateral,
-            lane_err,
-            lane.width,
-            lane.speed,
-            frame.safe_speed,
+            buf[lay.rays] = -1.0
+        buf[lay.opponents] = opponent_sectors(x, y, h, frame.neighbours.xy, self._range)[0]
+        lane, lane_err, lp = frame.lane, frame.lane_err, frame.lane_point
+        values = [*st.wheel_speeds, lane_err, frame.track_pos, st.vx, st.vy, st.rpm]
+        values += (lp.lateral, lane_err, lane.width, lane.speed, frame.safe_speed)
+        values.append(st.vx / lane.speed if lane.speed > 0.0 else 0.0)  # speedRatio
+        values += self.curvature_ahead.values(self._coord or 0.0, lane.index)
+        values += self.path_ahead.values(lp, x, y, h)
+        buf[lay.values] = values
+        np.multiply(
+            buf[lay.curvature], np.float32(st.vx * st.vx / self._grip), out=buf[lay.lat_accel]
         )
-        curvature = self.curvature_ahead.at(self._coord or 0.0, lane.index).astype(np.float32)
-        obs = {
-            "angle": buf[k + 40 : k + 41],
-            "trackPos": buf[k + 41 : k + 42],
-            "speedX": buf[k + 42 : k + 43],
-            "speedY": buf[k + 43 : k + 44],
-            "rpm": buf[k + 44 : k + 45],
-            "wheelSpinVel": buf[k + 36 : k + 40],
-            "track": buf[:n_track],
-            "focus": buf[n_track:k],
-            "opponents": buf[k : k + 36],
-            "laneOffset": buf[k + 45 : k + 46],
-            "laneHeadingError": buf[k + 46 : k + 47],
-            "laneWidth": buf[k + 47 : k + 48],
-            "speedLimit": buf[k + 48 : k + 49],
-            "sumoSafeSpeed": buf[k + 49 : k + 50],
-            "curvatureAhead": curvature,
-            "speedRatio": np.array([st.vx / lane.speed if lane.speed > 0.0 else 0.0], np.float32),
-            "latAccelAhead": curvature * np.float32(st.vx * st.vx / self._grip),
-            NEIGHBOURS_KEY: (
-                frame.neighbours_obs
-                if frame.neighbours_obs is not None
-                else np.zeros(NEIGHBOURS_SHAPE, np.float32)
-            ),
-        }
+        obs = lay.views(buf)
+        obs[NEIGHBOURS_KEY] = (
+            frame.neighbours_obs
+            if frame.neighbours_obs is not None
+            else np.zeros(NEIGHBOURS_SHAPE, np.float32)
+        )
         obs[SIGNAL_DISTANCE_KEY], obs[SIGNAL_STATE_KEY] = signal_obs(frame.signal)
-        obs[LANE_CHOICE_KEY] = self.lane_choices(frame.lane_point.lane)
-        obs[TURN_AHEAD_KEY] = self.turn_ahead(frame.lane_point)
-        obs[PATH_AHEAD_KEY] = self.path_ahead(frame.lane_point, x, y, h)
+        obs[LANE_CHOICE_KEY] = self.lane_choices(lp.lane)
+        obs[TURN_AHEAD_KEY] = self.turn_ahead(lp)
+        obs[PATH_AHEAD_KEY] = lay.path(buf)
         self.last_obs = obs
         return obs
 
@@ -947,23 +927,16 @@ class SumoDrivingEnv(gym.Env[Obs, NDArray[np.float32]]):
         """Min footprint gap [m], min time-to-collision [s], whether the ego collided, and the
         index in ``nb`` of the vehicle whose footprint overlaps the ego's (nearest; -1: none).
 
-        Gaps use the ego-frame separation of the two footprints, exact for parallel vehicles;
-        pairs closer than ``CONTACT_CHECK_M`` get the exact oriented-rectangle (SAT) test and
-        distance. TTC counts vehicles in the ego's path (lateral overlap) that close in on it.
+        Gaps use the ego-frame separation of the two footprints, exact for parallel vehicles
+        (drl_safety.env.gaps, with the TTC of the vehicles in the ego's path that close in on
+        it); pairs closer than ``CONTACT_CHECK_M`` get the exact oriented-rectangle (SAT) test
+        and distance.
         """
         if nb.xy.shape[0] == 0:
             return math.inf, math.inf, self.sim.ego_collided(), -1
         p = self.params
-        c, s = math.cos(st.psi), math.sin(st.psi)
-        dx = nb.xy[:, 0] - st.x
-        dy = nb.xy[:, 1] - st.y
-        lon = c * dx + s * dy
-        lat = c * dy - s * dx
-        half_l = 0.5 * (p.length + nb.length)
-        half_w = 0.5 * (p.width + nb.width)
-        lon_gap = np.abs(lon) - half_l
-        lat_gap = np.abs(lat) - half_w
-        gaps = np.hypot(np.maximum(lon_gap, 0.0), np.maximum(lat_gap, 0.0))
+        ego = (st.x, st.y, st.psi, st.vx, p.length, p.width)
+        gaps, ttc = parallel_gaps(ego, nb.xy, nb.heading, nb.speed, nb.length, nb.width)
         collided = False
         hit = -1
         near = (gaps < CONTACT_CHECK_M).nonzero()[0]
@@ -985,14 +958,10 @@ class SumoDrivingEnv(gym.Env[Obs, NDArray[np.float32]]):
             collided = bool(overlap.any())
             if collided:
                 hits = near[overlap]
-                hit = int(hits[np.argmin(np.hypot(dx[hits], dy[hits]))])
+                dx, dy = nb.xy[hits, 0] - st.x, nb.xy[hits, 1] - st.y
+                hit = int(hits[np.argmin(np.hypot(dx, dy))])
         if not collided:
             collided = self.sim.ego_collided()
-        # relative longitudinal speed of each opponent in the ego frame
-        rel_lon = nb.speed * np.cos(nb.heading - st.psi) - st.vx
-        closing = np.where(lon > 0, -rel_lon, rel_lon)
-        ok = ((lat_gap < 0.3) & (closing > 0.05)).nonzero()[0]
-        ttc = float((np.maximum(lon_gap[ok], 0.0) / closing[ok]).min()) if ok.size else math.inf
         return float(gaps.min()), ttc, collided, hit
 
     # ----------------------------------------------------------------------------- misc
