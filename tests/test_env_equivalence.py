@@ -21,9 +21,10 @@ checked against that recording, exactly.
 
 Re-recorded a second time, deliberately, on 2026-12-18, when the traffic generator stopped
 leaving vehicles pending (:mod:`drl_safety.world.traffic`: every initial vehicle departs at
-the first step at its safe speed, front to back, and the inflow queues at most one vehicle per
-entry lane; none starts inside the ego's stopping distance ahead): the traffic itself differs from the first step, so every case with traffic
-changed. The empty-road case still matches the old recording exactly.
+the first step at its safe speed, front to back, none inside the ego's stopping distance
+ahead, and the inflow queues at most one vehicle per entry lane): the traffic differs from
+the first step, so every case with traffic changed. The empty-road case still matches the
+old recording exactly.
 """
 
 from __future__ import annotations
