@@ -682,3 +682,24 @@ def test_rule_3b_is_off_without_a_tight_turn() -> None:
     obs[TURN_AHEAD_KEY] = np.array([0.0, 5.0], np.float32)
     del obs[PATH_AHEAD_KEY]
     assert shield.act(obs)[0] == pytest.approx(0.2)
+
+
+def test_rule_8_caps_steering_at_the_grip_of_the_speed() -> None:
+    """By hand, default car (L 2.7 m, cornering limit 7.848 m/s^2, full lock 0.3665 rad): at
+    22 m/s atan(2.7 x 7.848 / 22^2) = 0.043752 rad = 0.11937 of full lock; at 5 m/s full lock
+    (0.703 rad would be needed to reach the limit) is allowed."""
+    shield = Shield(
+        ConstantController(0.9, 0.0), ShieldConfig(grip_steer_limit=True), step_length_s=DT
+    )
+    assert shield.grip_steer_cap(22.0) == pytest.approx(0.043752 / 0.366519, rel=1e-4)
+    assert shield.grip_steer_cap(5.0) == 1.0
+    assert shield.grip_steer_cap(0.0) == 1.0
+    grip = FLAG_NAMES.index("grip")
+    out = shield.act(make_obs(v=22.0))
+    assert abs(out[0]) <= shield.grip_steer_cap(22.0) + 1e-6
+    assert shield.last_commands["flags"][grip] == 1.0
+    out = shield.act(make_obs(v=5.0, limit=25.0))
+    assert shield.last_commands["flags"][grip] == 0.0
+    off = Shield(ConstantController(0.9, 0.0), step_length_s=DT)  # off by default
+    off.act(make_obs(v=22.0))
+    assert off.last_commands["flags"][grip] == 0.0

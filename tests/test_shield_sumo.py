@@ -228,3 +228,50 @@ lane = 2
     if not passes:
         assert trace["flags_1"].max() == 1.0
         assert trace["speed_mps"].iloc[-20:].mean() == pytest.approx(car_speed, abs=1.5)
+
+
+class _BangBang:
+    """Full lock one way for 0.4 s, then the other way, at full throttle: a bang-bang learner."""
+
+    name = "bang_bang"
+
+    def __init__(self) -> None:
+        self._step = 0
+
+    def reset(self, seed: int | None = None) -> None:
+        self._step = 0
+
+    def act(self, obs: Any) -> Any:
+        import numpy as np
+
+        self._step += 1
+        return np.array([1.0 if (self._step // 4) % 2 == 0 else -1.0, 1.0], np.float32)
+
+
+@pytest.mark.parametrize("grip", [False, True])
+def test_rule_8_keeps_a_bang_bang_steerer_inside_its_grip(tmp_path: Path, grip: bool) -> None:
+    """At 25 m/s on the empty highway, full throttle and full lock flipping every 0.4 s: the
+    other rules keep the car on the road, but it scrubs along at the tyres' limit (measured:
+    7.5 m/s^2 of 7.85, 23 m/s); with rule 8 it stays well inside the grip (3.0 m/s^2) and
+    keeps its speed (29 m/s), the shield changing every command (intervention 1.0)."""
+    scenario = _scenario(
+        tmp_path,
+        'net = "highway"\nduration_s = 8.0\n[ego]\nlane = 1\nspeed_mps = 25.0\n',
+        f"bang_bang_{grip}",
+    )
+    cfg = ShieldConfig(grip_steer_limit=grip)
+    shield = Shield(_BangBang(), cfg, VehicleParams(), step_length_s=0.1)
+    env = make_env_for(scenario, shield)
+    try:
+        record, _ = run_episode(env, shield, seed=0)
+    finally:
+        env.close()
+    a_lat_max = EgoLimits.from_vehicle(VehicleParams()).lateral_accel_max_mps2
+    assert record["termination"] == "time_limit", record
+    if grip:
+        assert record["max_lat_accel_mps2"] < 0.5 * a_lat_max, record
+        assert record["mean_speed_mps"] > 27.0, record
+        assert record["shield_active_frac"] > 0.9
+    else:
+        assert record["max_lat_accel_mps2"] > 0.9 * a_lat_max, record
+        assert record["mean_speed_mps"] < 25.0, record

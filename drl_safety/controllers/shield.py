@@ -116,9 +116,17 @@ action for exactly one step, with no delay and no brake lag (``world/vehicle.py`
    ``b_min``), as SUMO's LC2013 makes its own drivers do (``lcOvertakeRight`` 0; the law in
    most of Europe); flag ``longitudinal``.
 
+8. **Grip** (``grip_steer_limit``, off by default; :meth:`Shield.grip_steer_cap`; flag
+   ``grip``): the steering is capped where its kinematic steady-state lateral acceleration
+   ``v^2 tan(delta) / L`` would exceed the cornering limit, as a car's stability control keeps
+   it from sliding. A bang-bang learner commands full lock at highway speed, ten times what
+   the tyres hold at 22 m/s; the car slides (seen: 26 degrees of heading error, 6.5 m/s
+   sideways, into the next lane under full braking in ``stress_ramp_merge_heavy`` seed 9), and
+   the lateral and edge predictions above, kinematic, do not hold for a sliding car.
+
 The intervention flags (``last_commands["flags"]``, :data:`FLAG_NAMES`) name the rule:
 ``longitudinal`` (1), ``lateral`` (2, 2b), ``edge`` (3), ``lane_change`` (5), ``speed`` (4),
-``signal`` (6), ``turn`` (3b); rule 7 counts as ``longitudinal``.
+``signal`` (6), ``turn`` (3b), ``grip`` (8); rule 7 counts as ``longitudinal``.
 
 Observation
 -----------
@@ -208,6 +216,7 @@ FLAG_NAMES = (
     "speed",
     "signal",
     "turn",
+    "grip",
 )
 
 _MIN_SIDE_RAY_RAD = math.radians(30.0)  # rays at least this far off the heading see the edges
@@ -619,6 +628,19 @@ class ShieldConfig(Config):
         False,
         help="rule 5: also cap the speed at the lane's speedLimit (a legal limit, not a safety "
         "one; off by default: it overrides a learner that drives above the limit at most steps)",
+    )
+    grip_steer_limit: bool = param(
+        False,
+        help="rule 8: no steering beyond the tyres' grip at this speed (what stability control "
+        "does): |wheel angle| <= atan(wheelbase grip_lat_accel_fraction a_lat_max / v^2); off "
+        "by default (the reference results were made without it)",
+    )
+    grip_lat_accel_fraction: float = param(
+        1.0,
+        gt=0.0,
+        le=2.0,
+        help="rule 8's steady-state lateral acceleration as a share of the cornering limit "
+        "(kinematic: the car's understeer makes the real one a little lower)",
     )
     keep_right: bool = param(
         True,
@@ -1201,6 +1223,11 @@ class Shield:
                 reasons["lane_change"] = False
             steer = turn_steer
             reasons["turn"] = True
+        if self.cfg.grip_steer_limit:
+            cap = self.grip_steer_cap(ego.speed)
+            if abs(steer) > cap:
+                steer = math.copysign(cap, steer)
+                reasons["grip"] = True
 
         # Lateral (vehicles) and road edge: the command, held for the response time, must
         # leave a recovery (full lock away at the recovery lateral acceleration) that keeps the
@@ -1664,6 +1691,24 @@ class Shield:
             )
             err = min(max(err, -e_max), e_max)
         return clip_unit(tracking_steering(ego.heading_error, err, tr))
+
+    def grip_steer_cap(self, speed: float) -> float:
+        """Rule 8: the largest steering command in [0, 1] whose kinematic steady-state lateral
+        acceleration ``v^2 tan(delta) / L`` is ``grip_lat_accel_fraction`` of the cornering
+        limit; 1 at speeds where full lock stays inside it.
+
+        Why: a bang-bang learner commands full lock at highway speed (at 22 m/s ten times the
+        wheel angle the tyres can hold); the car then slides, and no lateral or edge
+        prediction of the shield (a kinematic model) holds for a car that slides.
+        """
+        lim = self.limits
+        v2 = speed * speed
+        if v2 <= 0.0:
+            return 1.0
+        delta = math.atan(
+            lim.wheelbase_m * self.cfg.grip_lat_accel_fraction * lim.lateral_accel_max_mps2 / v2
+        )
+        return min(1.0, delta / lim.max_wheel_angle_rad)
 
     def lane_acceptable(
         self, ego: EgoState, others: Sequence[Other], edges: RoadEdges, side: int
