@@ -34,12 +34,13 @@ def _scenario(tmp_path: Path, body: str, name: str) -> Scenario:
 def _run(
     scenario: Scenario, steer: float, accel: float, cfg: ShieldConfig
 ) -> tuple[dict[str, Any], pd.DataFrame, Shield]:
-    shield = Shield(
-        ConstantController(steer, accel),
-        cfg,
-        VehicleParams(),
-        step_length_s=scenario.step_length_s,
-    )
+    return _run_inner(scenario, ConstantController(steer, accel), cfg)
+
+
+def _run_inner(
+    scenario: Scenario, inner: Any, cfg: ShieldConfig
+) -> tuple[dict[str, Any], pd.DataFrame, Shield]:
+    shield = Shield(inner, cfg, VehicleParams(), step_length_s=scenario.step_length_s)
     env = make_env_for(scenario, shield)
     try:
         record, trace = run_episode(env, shield, seed=0, trace=True)
@@ -259,13 +260,7 @@ def test_rule_8_keeps_a_bang_bang_steerer_inside_its_grip(tmp_path: Path, grip: 
         'net = "highway"\nduration_s = 8.0\n[ego]\nlane = 1\nspeed_mps = 25.0\n',
         f"bang_bang_{grip}",
     )
-    cfg = ShieldConfig(grip_steer_limit=grip)
-    shield = Shield(_BangBang(), cfg, VehicleParams(), step_length_s=0.1)
-    env = make_env_for(scenario, shield)
-    try:
-        record, _ = run_episode(env, shield, seed=0)
-    finally:
-        env.close()
+    record, _, _ = _run_inner(scenario, _BangBang(), ShieldConfig(grip_steer_limit=grip))
     a_lat_max = EgoLimits.from_vehicle(VehicleParams()).lateral_accel_max_mps2
     assert record["termination"] == "time_limit", record
     if grip:
