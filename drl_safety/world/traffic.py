@@ -210,14 +210,12 @@ class TrafficGenerator:
         moved there in the meantime.
         """
         pending = set(sim.pending_vehicle_ids())
-        kept = []
-        for veh in self._initial:
-            if veh in pending:
-                sim.remove_vehicle(veh)
-            else:
-                kept.append(veh)
-        self._initial = kept
-        return len(kept)
+        dropped = [veh for veh in self._initial if veh in pending]
+        for veh in dropped:
+            sim.remove_vehicle(veh)
+        inserted = len(self._initial) - len(dropped)
+        self._initial = []
+        return inserted
 
     def _add(
         self,
