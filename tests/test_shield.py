@@ -33,7 +33,7 @@ from drl_safety.controllers.shield import (
 from drl_safety.controllers.tracking import TrackingController
 from drl_safety.env.sensors import TRACK_PRESETS
 from drl_safety.errors import ConfigError
-from drl_safety.world.vehicle import VehicleParams
+from drl_safety.world.vehicle import VehicleModel, VehicleParams
 
 DT = 0.1  # [s] env step
 W = 3.2  # [m] lane width
@@ -442,8 +442,9 @@ def test_the_others_braking_is_at_least_the_emergency_floor() -> None:
 
 def test_the_inner_controller_crosses_lane_lines_only_into_acceptable_lanes() -> None:
     """Steering left at 0.3: free on an empty road; with a car in the left lane 15 m ahead
-    at the ego's speed (inside the ego's safe distance: not safe), it is held in its lane."""
-    cfg = ShieldConfig(lane_changes=False)
+    at the ego's speed (inside the ego's safe distance: not safe), it is held in its lane.
+    (Rule 8 off: 0.3 is above the grip's cap at 20 m/s, 0.196.)"""
+    cfg = ShieldConfig(lane_changes=False, grip_steer_limit=False)
     empty = Shield(ConstantController(0.3, 0.0), cfg, step_length_s=DT)
     assert empty.act(make_obs(v=20.0, offset=0.5)).tolist() == pytest.approx([0.3, 0.0])
     blocked = Shield(ConstantController(0.3, 0.0), cfg, step_length_s=DT)
@@ -685,13 +686,15 @@ def test_rule_3b_is_off_without_a_tight_turn() -> None:
 
 
 def test_rule_8_caps_steering_at_the_grip_of_the_speed() -> None:
-    """By hand, default car (L 2.7 m, cornering limit 7.848 m/s^2, full lock 0.3665 rad): at
-    22 m/s atan(2.7 x 7.848 / 22^2) = 0.043752 rad = 0.11937 of full lock; at 5 m/s full lock
-    (0.703 rad would be needed to reach the limit) is allowed."""
-    shield = Shield(
-        ConstantController(0.9, 0.0), ShieldConfig(grip_steer_limit=True), step_length_s=DT
-    )
-    assert shield.grip_steer_cap(22.0) == pytest.approx(0.043752 / 0.366519, rel=1e-4)
+    """By hand, default car (L 2.7 m, cornering limit 7.848 m/s^2, understeer gradient
+    K = 1400 / 2.7 (1.5 / 90 000 - 1.2 / 100 000) = 0.0024198 rad/(m/s^2), full lock
+    0.366519 rad): at 22 m/s atan(2.7 x 7.848 / 22^2) + K 7.848 = 0.043749 + 0.018990 =
+    0.062742 rad = 0.17118 of full lock; at 30 m/s 0.023539 + 0.018990 = 0.042530 rad =
+    0.11604; at 5 m/s 0.7221 rad would be needed, so full lock is allowed."""
+    shield = Shield(ConstantController(0.9, 0.0), step_length_s=DT)  # on by default
+    assert shield.limits.understeer_gradient_rad_per_mps2 == pytest.approx(0.0024198, rel=1e-4)
+    assert shield.grip_steer_cap(22.0) == pytest.approx(0.17118, rel=1e-4)
+    assert shield.grip_steer_cap(30.0) == pytest.approx(0.11604, rel=1e-4)
     assert shield.grip_steer_cap(5.0) == 1.0
     assert shield.grip_steer_cap(0.0) == 1.0
     grip = FLAG_NAMES.index("grip")
@@ -700,6 +703,37 @@ def test_rule_8_caps_steering_at_the_grip_of_the_speed() -> None:
     assert shield.last_commands["flags"][grip] == 1.0
     out = shield.act(make_obs(v=5.0, limit=25.0))
     assert shield.last_commands["flags"][grip] == 0.0
-    off = Shield(ConstantController(0.9, 0.0), step_length_s=DT)  # off by default
+    off = Shield(
+        ConstantController(0.9, 0.0), ShieldConfig(grip_steer_limit=False), step_length_s=DT
+    )
     off.act(make_obs(v=22.0))
     assert off.last_commands["flags"][grip] == 0.0
+    # Half the grip: the cap's lateral acceleration halves.
+    half = Shield(
+        ConstantController(0.9, 0.0), ShieldConfig(grip_lat_accel_fraction=0.5), step_length_s=DT
+    )
+    expected = (math.atan(2.7 * 3.924 / 22.0**2) + 0.0024197531 * 3.924) / 0.366519
+    assert half.grip_steer_cap(22.0) == pytest.approx(expected, rel=1e-6)
+
+
+def test_rule_8_keeps_the_car_inside_its_grip_on_the_env_model() -> None:
+    """On the env's own car (world/vehicle.py, non-linear tyres), steering held at the cap
+    from 15 to 40 m/s peaks at 75-90 % of the cornering limit; full lock at 30 m/s goes
+    past it (the transient grip, up to mu g) and scrubs off more than 5 m/s in 3 s."""
+    model = VehicleModel(VehicleParams())
+    shield = Shield(ConstantController(0.0, 0.0), step_length_s=DT)
+    for v in (15.0, 20.0, 30.0, 40.0):
+        cap = shield.grip_steer_cap(v)
+        s = model.reset(0.0, 0.0, 0.0, v)
+        peak = 0.0
+        for _ in range(50):
+            s = model.step(s, cap, 0.0, DT)
+            peak = max(peak, abs(s.ay))
+        assert 0.75 * 7.848 <= peak <= 0.9 * 7.848, (v, peak)
+    s_lock = model.reset(0.0, 0.0, 0.0, 30.0)
+    peak = 0.0
+    for _ in range(30):
+        s_lock = model.step(s_lock, 1.0, 0.0, DT)
+        peak = max(peak, abs(s_lock.ay))
+    assert peak > 7.848
+    assert s_lock.speed < 25.0

@@ -116,10 +116,11 @@ action for exactly one step, with no delay and no brake lag (``world/vehicle.py`
    ``b_min``), as SUMO's LC2013 makes its own drivers do (``lcOvertakeRight`` 0; the law in
    most of Europe); flag ``longitudinal``.
 
-8. **Grip** (``grip_steer_limit``, off by default; :meth:`Shield.grip_steer_cap`; flag
-   ``grip``): the steering is capped where its kinematic steady-state lateral acceleration
-   ``v^2 tan(delta) / L`` would exceed the cornering limit, as a car's stability control keeps
-   it from sliding. A bang-bang learner commands full lock at highway speed, ten times what
+8. **Grip** (``grip_steer_limit``, on by default; :meth:`Shield.grip_steer_cap`; flag
+   ``grip``): the steering is capped where its steady-state lateral acceleration (linear
+   single-track model: wheel angle ``atan(L a_y / v^2) + K a_y``, ``K`` the understeer
+   gradient) would exceed the cornering limit, as a car's stability control keeps
+   it from sliding. A bang-bang learner commands full lock at highway speed, six times what
    the tyres hold at 22 m/s; the car slides (seen: 26 degrees of heading error, 6.5 m/s
    sideways, into the next lane under full braking in ``stress_ramp_merge_heavy`` seed 9), and
    the lateral and edge predictions above, kinematic, do not hold for a sliding car.
@@ -290,6 +291,10 @@ class VehicleLike(Protocol):
     @property
     def max_wheel_angle(self) -> float: ...
     @property
+    def cornering_stiffness_front(self) -> float: ...
+    @property
+    def cornering_stiffness_rear(self) -> float: ...
+    @property
     def torque_curve(self) -> tuple[tuple[float, float], ...]: ...
     @property
     def idle_rpm(self) -> float: ...
@@ -343,6 +348,14 @@ class EgoLimits(Config):
         gt=0.0,
         unit="m/s^2",
         help="steady cornering limit front_lateral_grip mu g (caps the predicted yaw rate)",
+    )
+    understeer_gradient_rad_per_mps2: float = param(
+        0.002419753086419753,
+        ge=-0.1,
+        le=0.1,
+        unit="rad/(m/s^2)",
+        help="linear single-track understeer gradient K = m / L (lr / C_f - lf / C_r): the "
+        "steady-state wheel angle is L / R + K a_y (rule 8)",
     )
     brake_decel_mps2: tuple[float, ...] = param(
         _DEFAULT_BRAKE,
@@ -454,6 +467,9 @@ class EgoLimits(Config):
             rear_axle_m=p.lr,
             max_wheel_angle_rad=p.max_wheel_angle,
             lateral_accel_max_mps2=p.front_lateral_grip * p.mu * p.gravity,
+            understeer_gradient_rad_per_mps2=p.mass
+            / wheelbase
+            * (p.lr / p.cornering_stiffness_front - p.lf / p.cornering_stiffness_rear),
             brake_decel_mps2=tuple(brake),
             drive_accel_mps2=tuple(drive),
         )
@@ -630,17 +646,16 @@ class ShieldConfig(Config):
         "one; off by default: it overrides a learner that drives above the limit at most steps)",
     )
     grip_steer_limit: bool = param(
-        False,
+        True,
         help="rule 8: no steering beyond the tyres' grip at this speed (what stability control "
-        "does): |wheel angle| <= atan(wheelbase grip_lat_accel_fraction a_lat_max / v^2); off "
-        "by default (the reference results were made without it)",
+        "does): |wheel angle| <= atan(wheelbase grip_lat_accel_fraction a_lat_max / v^2)",
     )
     grip_lat_accel_fraction: float = param(
         1.0,
         gt=0.0,
         le=2.0,
         help="rule 8's steady-state lateral acceleration as a share of the cornering limit "
-        "(kinematic: the car's understeer makes the real one a little lower)",
+        "(linear tyres: in their non-linear range the car reaches about 80 % of it)",
     )
     keep_right: bool = param(
         True,
@@ -1693,11 +1708,19 @@ class Shield:
         return clip_unit(tracking_steering(ego.heading_error, err, tr))
 
     def grip_steer_cap(self, speed: float) -> float:
-        """Rule 8: the largest steering command in [0, 1] whose kinematic steady-state lateral
-        acceleration ``v^2 tan(delta) / L`` is ``grip_lat_accel_fraction`` of the cornering
-        limit; 1 at speeds where full lock stays inside it.
+        """Rule 8: the largest steering command in [0, 1] whose steady-state lateral
+        acceleration is ``grip_lat_accel_fraction`` of the cornering limit ``a``; 1 at speeds
+        where full lock stays inside it.
 
-        Why: a bang-bang learner commands full lock at highway speed (at 22 m/s ten times the
+        The steady-state wheel angle of the linear single-track model (the env's car in its
+        linear range) for lateral acceleration ``a`` at speed ``v``:
+        ``delta = atan(L a / v^2) + K a`` (geometry plus the understeer gradient ``K``). The
+        kinematic part alone (``K = 0``) would cap the steering at about half the angle the
+        car needs for its grip at 30 m/s (the understeer halves the yaw rate there), too tight
+        for an evasive manoeuvre; with ``K`` the car, measured on the env's model, reaches
+        about 80 % of the grip at the cap (the tyres' non-linear range).
+
+        Why: a bang-bang learner commands full lock at highway speed (at 22 m/s six times the
         wheel angle the tyres can hold); the car then slides, and no lateral or edge
         prediction of the shield (a kinematic model) holds for a car that slides.
         """
@@ -1705,10 +1728,9 @@ class Shield:
         v2 = speed * speed
         if v2 <= 0.0:
             return 1.0
-        delta = math.atan(
-            lim.wheelbase_m * self.cfg.grip_lat_accel_fraction * lim.lateral_accel_max_mps2 / v2
-        )
-        return min(1.0, delta / lim.max_wheel_angle_rad)
+        a_y = self.cfg.grip_lat_accel_fraction * lim.lateral_accel_max_mps2
+        delta = math.atan(lim.wheelbase_m * a_y / v2) + lim.understeer_gradient_rad_per_mps2 * a_y
+        return min(1.0, max(delta, 0.0) / lim.max_wheel_angle_rad)
 
     def lane_acceptable(
         self, ego: EgoState, others: Sequence[Other], edges: RoadEdges, side: int
