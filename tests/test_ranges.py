@@ -71,6 +71,36 @@ def test_a_malformed_range_is_an_error_naming_the_key(tmp_path: Path, bad: str) 
         load_scenario(_write(tmp_path, gap=bad))
 
 
+def test_ranges_as_draws_another_scenarios_situations(tmp_path: Path) -> None:
+    """A variant with ``ranges_as`` = the original's name draws what the original draws, seed
+    by seed; without it, its own name gives other draws."""
+    original = load_scenario(_write(tmp_path, gap="[8.0, 60.0]", decel="[3.0, 9.0]"))
+    variant_doc = BASE.format(ego_speed="20.0", gap="[8.0, 60.0]", decel="[3.0, 9.0]")
+    paired = tmp_path / "paired.toml"
+    paired.write_text(variant_doc.replace('name = "r"', 'name = "r2"\nranges_as = "r"'))
+    unpaired = tmp_path / "unpaired.toml"
+    unpaired.write_text(variant_doc.replace('name = "r"', 'name = "r2"'))
+    p, u = load_scenario(paired), load_scenario(unpaired)
+    for seed in range(10):
+        a, b, c = (s.for_seed(seed).events[0].params for s in (original, p, u))
+        assert (a["gap_m"], a["decel_mps2"]) == (b["gap_m"], b["decel_mps2"])
+        assert a["gap_m"] != c["gap_m"]
+        assert p.for_seed(seed).name == "r2"
+
+
+def test_the_gradual_cut_ins_are_paired_with_the_instant_ones() -> None:
+    """The shipped ``*_gradual`` stress scenarios see their instant twin's situations, seed by
+    seed; only SUMO's lane-change duration differs (3 s against one step)."""
+    for side in ("left", "right"):
+        instant = load_scenario(SCENARIO_DIR / "stress" / f"cut_in_{side}.toml")
+        gradual = load_scenario(SCENARIO_DIR / "stress" / f"cut_in_{side}_gradual.toml")
+        assert instant.lane_change_duration_s == 0.0
+        assert gradual.lane_change_duration_s == 3.0
+        for seed in (0, 17, 49):
+            a, b = instant.for_seed(seed), gradual.for_seed(seed)
+            assert a.ego == b.ego and a.events == b.events
+
+
 def test_the_stress_suite_loads_with_fifty_seeds_and_ranges() -> None:
     suite = load_scenarios([SCENARIO_DIR / "stress"])
     assert len(suite) >= 6

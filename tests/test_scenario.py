@@ -359,9 +359,11 @@ def drive(
     ego: str = "",
     net: str = "straight_3lane",
     route: str = '["s0"]',
+    top: str = "",
 ):
-    """Run the scenario with a constant zero action; yield the env after every step."""
-    text = BASE.replace("duration_s = 5.0", "duration_s = 60.0") + ego + events
+    """Run the scenario with a constant zero action; yield the env after every step. ``top``:
+    top-level keys."""
+    text = BASE.replace("duration_s = 5.0", "duration_s = 60.0\n" + top) + ego + events
     text = text.replace('"straight_3lane"', f'"{net}"').replace('["s0"]', route)
     scenario = load_scenario(write(tmp_path, text))
     controller = ConstantController()
@@ -406,6 +408,43 @@ def test_cut_in_moves_into_the_ego_lane_at_its_time(tmp_path: Path) -> None:
     for env in drive(tmp_path, events, 30):
         lanes[round(env.sim.time_s, 1)] = env.sim.vehicle_lane("event0_cut_in")[1]
     assert lanes[0.5] == 2 and lanes[3.0] == 1
+
+
+def test_lane_change_duration_is_validated(tmp_path: Path) -> None:
+    for bad in ("-1.0", "11.0"):
+        text = BASE.replace("[ego]", f"lane_change_duration_s = {bad}\n[ego]")
+        expect_error(write(tmp_path, text), "lane_change_duration_s", bad)
+    assert load_scenario(write(tmp_path, BASE)).lane_change_duration_s == 0.0
+
+
+def _cut_in_lateral_track(tmp_path: Path, duration: str) -> tuple[np.ndarray, np.ndarray]:
+    """(times, lateral positions) of a cut-in vehicle sent to the ego lane at 1 s."""
+    events = '[[events]]\ntype = "cut_in"\nahead_m = 20.0\nspeed_mps = 10.0\nat_s = 1.0\n'
+    times, ys = [], []
+    for env in drive(tmp_path, events, 50, top=duration):
+        times.append(env.sim.time_s)
+        ys.append(env.sim.vehicle_pose("event0_cut_in")[1])
+    return np.array(times), np.array(ys)
+
+
+@pytest.mark.sumo
+def test_lane_changes_take_lane_change_duration_s(tmp_path: Path) -> None:
+    """SUMO's default moves a changing car a whole lane in one step; with
+    ``lane_change_duration_s = 2`` the same cut-in crosses the middle 80 % of the lane in about
+    1.6 s (one lane width per 2 s; SUMO then eases it onto the lane centre)."""
+    t0, y0 = _cut_in_lateral_track(tmp_path, "")
+    t2, y2 = _cut_in_lateral_track(tmp_path, "lane_change_duration_s = 2.0")
+    width = abs(y0[0] - y0[-1])
+    assert width == pytest.approx(abs(y2[0] - y2[-1]), abs=0.05) and width > 2.5
+
+    def crossing_s(t: np.ndarray, y: np.ndarray) -> float:
+        moving = np.abs(y - y[0]) > 0.1 * width
+        arrived = np.abs(y - y[-1]) < 0.1 * width
+        return float(t[np.argmax(arrived)] - t[np.argmax(moving)])
+
+    assert crossing_s(t0, y0) <= 0.15
+    assert 1.3 <= crossing_s(t2, y2) <= 2.0
+    assert np.max(np.abs(np.diff(y2))) / 0.1 <= 1.2 * width / 2.0
 
 
 @pytest.mark.sumo

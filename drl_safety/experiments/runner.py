@@ -174,4 +174,10 @@ def make_env_for(scenario: Scenario, controller: Controller) -> SumoDrivingEnv:
         step_length=scenario.step_length_s,
         max_steps=scenario.max_steps,
         ego_driver="sumo" if getattr(controller, "requires_sumo_driver", False) else "python",
+        sumo_args=lane_change_args(scenario.lane_change_duration_s),
     )
+
+
+def lane_change_args(duration_s: float) -> tuple[str, ...]:
+    """SUMO's options for lane changes that take ``duration_s`` (none for 0: one step)."""
+    return ("--lanechange.duration", f"{duration_s:g}") if duration_s > 0.0 else ()

@@ -21,9 +21,13 @@ Schema (units in the key names; ``scenarios/*.toml`` are worked examples)::
                                       # departure in routes, else 0
     duration_s = 60.0                 # required: episode length [s] (time limit)
     step_length_s = 0.1               # optional [s]
+    lane_change_duration_s = 0.0      # optional [s]: SUMO's lane changes take this long
+                                      # (--lanechange.duration); 0: in one step (SUMO's default)
     ego_route = ["h0", "h1", "h2"]    # optional edge ids; a route whose last edge leads to its
                                       # first is a loop that repeats
     seeds = 20                        # optional: a count (seeds 0..N-1) or a list of ints
+    ranges_as = "stress_cut_in_left"  # optional: draw the ranges as that scenario does (a
+                                      # variant that sees the same situations, seed by seed)
 
     [ego]                             # optional
     lane = 1                          # SUMO lane index, 0 = rightmost (sidewalks counted);
@@ -166,9 +170,23 @@ class ScenarioFile(Config):
         None, ge=0.0, unit="s", help="simulation start; none: the routes' earliest departure"
     )
     step_length_s: float = param(0.1, gt=0.0, le=1.0, unit="s", help="simulation step")
+    lane_change_duration_s: float = param(
+        0.0,
+        ge=0.0,
+        le=10.0,
+        unit="s",
+        help="SUMO's vehicles change lanes over this time (--lanechange.duration, its simple "
+        "continuous model); 0: in one step, SUMO's default",
+    )
     ego_route: tuple[str, ...] | None = param(None, help="edge ids; none: the env's default")
     seeds: int | tuple[int, ...] = param(
         DEFAULT_SEED_COUNT, help="a count N (seeds 0..N-1) or a list of distinct ints >= 0"
+    )
+    ranges_as: str = param(
+        "",
+        help="draw the ranges under this scenario name instead of its own: a variant (other "
+        "world settings, same ranges in the same order) then sees the same situations, seed by "
+        "seed, for a paired comparison",
     )
     ego: EgoConfig = param(default_factory=EgoConfig, help="[ego] table")
     traffic: Mapping[str, Any] | None = param(None, help="[traffic] table (TrafficSpec)")
@@ -237,13 +255,20 @@ class Scenario:
     ranges: tuple[rg.ValueRange, ...] = ()
     document: Mapping[str, Any] | None = None
     begin_s: float | None = None  # simulation start [s]; None: the env's default
+    lane_change_duration_s: float = 0.0  # SUMO's --lanechange.duration [s]; 0: one step
+    ranges_as: str = ""  # the name the ranges are drawn under; "": ``name``
+
+    @property
+    def draw_name(self) -> str:
+        """The scenario name the ranges are drawn under (``ranges_as``, else ``name``)."""
+        return self.ranges_as or self.name
 
     def for_seed(self, seed: int) -> Scenario:
         """The scenario of episode ``seed``: itself without ranges, else with every range
         drawn for that seed (:mod:`drl_safety.experiments.ranges`; validated on load)."""
         if not self.ranges or self.document is None:
             return self
-        doc = rg.substitute(self.document, self.ranges, rg.draw(self.ranges, seed, self.name))
+        doc = rg.substitute(self.document, self.ranges, rg.draw(self.ranges, seed, self.draw_name))
         return _parse_concrete(doc, self.source)
 
     @property
@@ -479,7 +504,7 @@ def parse_scenario(data: Mapping[str, Any], source: Path) -> Scenario:
         return _parse_concrete(data, source)
     seeds = ScenarioFile.from_dict(rg.substitute(data, ranges, [r.lo for r in ranges]), str(source))
     for seed in seeds.seed_list:
-        values = rg.draw(ranges, seed, seeds.name)
+        values = rg.draw(ranges, seed, seeds.ranges_as or seeds.name)
         try:
             _parse_concrete(rg.substitute(data, ranges, values), source)
         except ConfigError as err:
@@ -529,6 +554,8 @@ def _parse_concrete(data: Mapping[str, Any], source: Path) -> Scenario:
         seeds=doc.seed_list,
         placement=placement,
         begin_s=doc.begin_s,
+        lane_change_duration_s=doc.lane_change_duration_s,
+        ranges_as=doc.ranges_as,
     )
 
 
