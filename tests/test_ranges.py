@@ -88,17 +88,17 @@ def test_ranges_as_draws_another_scenarios_situations(tmp_path: Path) -> None:
         assert p.for_seed(seed).name == "r2"
 
 
-def test_the_gradual_cut_ins_are_paired_with_the_instant_ones() -> None:
+def test_the_gradual_stress_scenarios_are_paired_with_the_instant_ones() -> None:
     """The shipped ``*_gradual`` stress scenarios see their instant twin's situations, seed by
     seed; only SUMO's lane-change duration differs (3 s against one step)."""
-    for side in ("left", "right"):
-        instant = load_scenario(SCENARIO_DIR / "stress" / f"cut_in_{side}.toml")
-        gradual = load_scenario(SCENARIO_DIR / "stress" / f"cut_in_{side}_gradual.toml")
+    for twin in ("cut_in_left", "cut_in_right", "ramp_merge_heavy"):
+        instant = load_scenario(SCENARIO_DIR / "stress" / f"{twin}.toml")
+        gradual = load_scenario(SCENARIO_DIR / "stress" / f"{twin}_gradual.toml")
         assert instant.lane_change_duration_s == 0.0
         assert gradual.lane_change_duration_s == 3.0
         for seed in (0, 17, 49):
             a, b = instant.for_seed(seed), gradual.for_seed(seed)
-            assert a.ego == b.ego and a.events == b.events
+            assert a.ego == b.ego and a.events == b.events and a.traffic == b.traffic
 
 
 def test_the_stress_suite_loads_with_fifty_seeds_and_ranges() -> None:
