@@ -265,3 +265,18 @@ def test_reward_variants_and_terms(env_factory) -> None:
         )
         assert r == pytest.approx(sum(info["reward_terms"].values()))
         env.close()
+
+
+def test_a_sumo_collision_counts_only_where_the_footprints_touch() -> None:
+    """SUMO's lane-based report is confirmed by the footprint gap of the car it names: 0.05 m
+    (within 0.1) counts, 1.46 m (seen: a car moving over while the ego straddled the line)
+    does not; a partner outside the neighbours, or none named, keeps SUMO's word."""
+    from drl_safety.env.driving_env import SUMO_CONTACT_TOL_M, sumo_contact_confirmed
+
+    ids = ("a", "b")
+    assert SUMO_CONTACT_TOL_M == 0.1
+    assert sumo_contact_confirmed(["a"], ids, np.array([0.05, 3.0]))
+    assert not sumo_contact_confirmed(["a"], ids, np.array([1.46, 3.0]))
+    assert sumo_contact_confirmed(["a", "b"], ids, np.array([1.46, 0.1]))
+    assert sumo_contact_confirmed(["c"], ids, np.array([1.46, 3.0]))
+    assert sumo_contact_confirmed([], ids, np.array([1.46, 3.0]))

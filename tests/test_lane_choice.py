@@ -176,11 +176,12 @@ def test_the_grid_queue_behind_a_red_stays_on_its_carriageway(
         return record, trace
 
     if name == "tracking+shield":  # reproduce the bug first
-        blind, blind_trace = run(WithoutLaneChoice(make_controller(name)))
+        _, blind_trace = run(WithoutLaneChoice(make_controller(name)))
         assert _changes_into_no_lane(blind_trace, 2) > 0
-        # and the episode ends badly: off the road, backwards, or (since the traffic's
-        # vehicles all depart at the first step) in a car on the lane it should not be in
-        assert blind["termination"] in ("off_road", "backwards", "collision"), blind
+        # How that episode ends has varied with the traffic and the collision test (it left
+        # the road, drove backwards, or met a car in the lane it should not be in; since
+        # SUMO's reports need touching footprints, it can reach the end of its route): the
+        # change into no lane is the bug.
     record, trace = run(make_controller(name))
     assert _changes_into_no_lane(trace, 2) == 0
     assert record["termination"] not in ("off_road", "backwards"), record

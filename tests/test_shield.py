@@ -20,6 +20,7 @@ from drl_safety.controllers.shield import (
     NEIGHBOURS_KEY,
     NEIGHBOURS_SHAPE,
     EgoLimits,
+    Other,
     Shield,
     ShieldConfig,
     edge_steering_bounds,
@@ -737,3 +738,77 @@ def test_rule_8_keeps_the_car_inside_its_grip_on_the_env_model() -> None:
         peak = max(peak, abs(s_lock.ay))
     assert peak > 7.848
     assert s_lock.speed < 25.0
+
+
+# Rule 9: evade a car closing in from the side
+
+
+def _evading(**cfg: object) -> Shield:
+    config = ShieldConfig(evade_intruders=True, lane_changes=False, keep_right=False, **cfg)
+    return Shield(ConstantController(0.0, 0.5), config, step_length_s=DT)
+
+
+def test_rule_9_finds_the_intruder_by_hand() -> None:
+    """A car in the left lane (d = W = 3.2 m: lateral gap 3.2 - 1.8 = 1.4 m) moving right at
+    1 m/s touches in 1.4 s: an intruder when it overlaps the ego along the lane meanwhile;
+    not when it keeps its lane, moves away, is too slow sideways or passes clear ahead."""
+    shield = _evading()
+    ego = ego_state(make_obs(v=20.0))
+
+    def found(row: list[float]) -> tuple[Other, float, float] | None:
+        return shield.intruder(ego, parse_neighbours({"neighbours": neighbours_array([row])}, 4.5))
+
+    hit = found(car(2.0, W, 20.0, v_lat=-1.0))
+    assert hit is not None and hit[1] == 1.0 and hit[2] == pytest.approx(1.4)
+    assert found(car(2.0, -W, 20.0, v_lat=1.0))[1] == -1.0  # from the right
+    assert found(car(2.0, W, 20.0)) is None  # keeps its lane
+    assert found(car(2.0, W, 20.0, v_lat=1.0)) is None  # moves away
+    assert found(car(2.0, W, 20.0, v_lat=-0.2)) is None  # below evade_closing_min_mps
+    assert found(car(2.0, W + 3.0, 20.0, v_lat=-1.0)) is None  # 4.4 s away: past the horizon
+    # 30 m ahead at the same speed: never alongside before contact (rule 1's business).
+    assert found(car(30.0, W, 20.0, v_lat=-1.0)) is None
+    # 30 m ahead but 20 m/s slower: the ego comes alongside within the 1.4 s.
+    assert found(car(30.0, W, 0.0, v_lat=-1.0)) is not None
+
+
+def test_rule_9_changes_lane_away_where_it_can_else_moves_over_in_its_lane() -> None:
+    """With a free lane on the right the shield starts a lane change to it (target -1) and
+    steers right; with no lane there it steers right within its own lane; the flag is set."""
+    evade = FLAG_NAMES.index("evade")
+    intruder = car(2.0, W, 20.0, v_lat=-1.0)
+    free = _evading()
+    out = free.act(make_obs(v=20.0, lanes_right=1, rows=[intruder]))
+    assert free.last_commands["target_lane"][0] == -1.0
+    assert out[0] < 0.0 and free.last_commands["flags"][evade] == 1.0
+    boxed = _evading()
+    out = boxed.act(make_obs(v=20.0, lanes_right=0, rows=[intruder]))
+    assert boxed.last_commands["target_lane"][0] == 0.0
+    assert out[0] < 0.0 and boxed.last_commands["flags"][evade] == 1.0
+    off = Shield(
+        ConstantController(0.0, 0.5),
+        ShieldConfig(lane_changes=False, keep_right=False, evade_intruders=False),
+        step_length_s=DT,
+    )
+    out = off.act(make_obs(v=20.0, lanes_right=0, rows=[intruder]))
+    assert out[0] == pytest.approx(0.0) and off.last_commands["flags"][evade] == 0.0
+
+
+def test_rule_9_drops_back_or_passes_whichever_clears_sooner() -> None:
+    """No lane to escape to. A car alongside 2 m ahead (centres) at the ego's speed: dropping
+    back needs the gap to grow by 0.5 (4.6 + 4.6) + 1 - 2 = 3.6 m, braking clears it before
+    passing would (passing needs 7.6 m at the drive's 2-3 m/s^2): it brakes. The same car
+    2 m behind and 5 m/s slower is passed: no braking (the inner 0.5 stands)."""
+    ahead_car = car(2.0, W, 20.0, v_lat=-1.0)
+    s1 = _evading()
+    out = s1.act(make_obs(v=20.0, lanes_right=0, rows=[ahead_car]))
+    assert out[1] < 0.0
+    behind_slow = car(-2.0, W, 15.0, v_lat=-1.0)
+    s2 = _evading()
+    out = s2.act(make_obs(v=20.0, lanes_right=0, rows=[behind_slow]))
+    assert out[1] == pytest.approx(0.5)
+    # Contact 0.5 s away: b_min cannot drop back 3.6 m in time (0.5 b t^2 = 0.56 m), so
+    # full brake.
+    close = car(2.0, 1.8 + 0.5, 20.0, v_lat=-1.0)
+    s3 = _evading()
+    out = s3.act(make_obs(v=20.0, lanes_right=0, rows=[close]))
+    assert out[1] == pytest.approx(-1.0)

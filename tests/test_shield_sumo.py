@@ -271,3 +271,39 @@ def test_rule_8_keeps_a_bang_bang_steerer_inside_its_grip(tmp_path: Path, grip: 
     else:
         assert record["max_lat_accel_mps2"] > 0.9 * a_lat_max, record
         assert record["mean_speed_mps"] < 25.0, record
+
+
+@pytest.mark.parametrize("evade", [False, True])
+def test_rule_9_gets_out_of_the_way_of_a_car_moving_over(tmp_path: Path, evade: bool) -> None:
+    """A car alongside on the left (its rear 2 m behind the ego's front, the same 20 m/s)
+    moves into the ego's lane over 3 s (SUMO's continuous lane change) at t = 1 s, not
+    looking. Without rule 9 the shield only keeps the ego from steering towards it, and it
+    hits the ego (its fault); with rule 9 the ego changes to the free right lane and is not
+    touched."""
+    sc = _scenario(
+        tmp_path,
+        f"""net = "straight_3lane"
+ego_route = ["s0"]
+duration_s = 8.0
+lane_change_duration_s = 3.0
+[ego]
+lane = 1
+speed_mps = {V0}
+start_pos_m = 30.0
+[[events]]
+type = "cut_in"
+side = "left"
+ahead_m = -2.0
+speed_mps = {V0}
+at_s = 1.0
+""",
+        f"merge_beside_{evade}",
+    )
+    cfg = ShieldConfig(lane_changes=False, keep_right=False, evade_intruders=evade)
+    record, trace, _ = _run(sc, 0.0, 0.25, cfg)
+    if evade:
+        assert record["collision"] == 0, record
+        assert trace["lane_index"].iloc[-1] == 0
+    else:
+        assert record["collision"] == 1, record
+        assert record["ego_at_fault"] == 0, record

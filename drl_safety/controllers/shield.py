@@ -125,9 +125,28 @@ action for exactly one step, with no delay and no brake lag (``world/vehicle.py`
    sideways, into the next lane under full braking in ``stress_ramp_merge_heavy`` seed 9), and
    the lateral and edge predictions above, kinematic, do not hold for a sliding car.
 
+9. **Evade a car closing in from the side** (``evade_intruders``, on by default;
+   :meth:`Shield.intruder`; flag ``evade``): a car beside the ego (footprints apart across the
+   lane) moving towards it at ``evade_closing_min_mps`` or more, whose lateral gap closes
+   within ``evade_horizon_s`` at that speed while the two overlap along the lane, is an
+   intruder. RSS makes it responsible (it moves into the ego); rule 2 only stops the ego
+   steering towards it. Rule 9 gets out of its way, as a driver does: (a) sideways, a lane
+   change away when the lane there exists and is safe for the ego (:meth:`Shield.lane_safe`),
+   else towards the far side of its own lane, both at ``evade_lat_speed_mps``; (b) along the
+   lane, whichever clears the overlap sooner, dropping back (braking at the ego's comfortable
+   ``b_min``, or at full brake where that does not clear it before contact) or passing (then
+   nothing is capped); during a lane change away only where the contact is less than
+   ``evade_brake_within_s`` away. Found on the stress suite's gradual cut-ins
+   (``stress_cut_in_left_gradual`` seed 11): the ego, passing a slower car on the right at
+   60 km/h (rule 7's floor), held its speed and its line while the car moved over at 1.07 m/s
+   and hit it 1.2 s later. With SUMO's default lane changes (a whole lane in one step) other
+   cars have no lateral speed, so the rule acts only where lanes merge or bend (2.7 % of the
+   steps of ``on_ramp_merge`` seed 0, none on ``highway_dense``).
+
 The intervention flags (``last_commands["flags"]``, :data:`FLAG_NAMES`) name the rule:
 ``longitudinal`` (1), ``lateral`` (2, 2b), ``edge`` (3), ``lane_change`` (5), ``speed`` (4),
-``signal`` (6), ``turn`` (3b), ``grip`` (8); rule 7 counts as ``longitudinal``.
+``signal`` (6), ``turn`` (3b), ``grip`` (8), ``evade`` (9); rule 7 counts as
+``longitudinal``.
 
 Observation
 -----------
@@ -218,6 +237,7 @@ FLAG_NAMES = (
     "signal",
     "turn",
     "grip",
+    "evade",
 )
 
 _MIN_SIDE_RAY_RAD = math.radians(30.0)  # rays at least this far off the heading see the edges
@@ -676,6 +696,46 @@ class ShieldConfig(Config):
         unit="m/s",
         help="rule 7: alongside a slower car on the left the ego drops back to its speed "
         "less this (SUMO's HELP_OVERTAKE, 10 km/h)",
+    )
+    evade_intruders: bool = param(
+        True,
+        help="rule 9: get out of the way of a car closing in from the side (a lane change or "
+        "a move within the lane away from it, and dropping back or passing)",
+    )
+    evade_horizon_s: float = param(
+        3.0,
+        gt=0.0,
+        le=10.0,
+        unit="s",
+        help="rule 9: a car whose lateral gap to the ego closes within this time, at its "
+        "lateral speed, is an intruder",
+    )
+    evade_closing_min_mps: float = param(
+        0.3,
+        gt=0.0,
+        unit="m/s",
+        help="rule 9: lateral speed towards the ego from which a car is closing in (SUMO's "
+        "lane keeping has none)",
+    )
+    evade_lat_speed_mps: float = param(
+        1.5,
+        gt=0.0,
+        le=5.0,
+        unit="m/s",
+        help="rule 9: lateral speed of the evasive move (a lane change of 3.2 m in about 2 s)",
+    )
+    evade_brake_within_s: float = param(
+        1.0,
+        ge=0.0,
+        unit="s",
+        help="rule 9: during a lane change away from the intruder the ego brakes only if the "
+        "lateral contact is this close (the change alone gets it out of the way)",
+    )
+    evade_long_margin_m: float = param(
+        1.0,
+        ge=0.0,
+        unit="m",
+        help="rule 9: bumper-to-bumper gap along the lane at which the overlap counts as cleared",
     )
     signal_decel_mps2: float | None = param(
         None,
@@ -1238,6 +1298,10 @@ class Shield:
                 reasons["lane_change"] = False
             steer = turn_steer
             reasons["turn"] = True
+        evade = self.intruder(ego, others) if self.cfg.evade_intruders else None
+        if evade is not None and turn_steer is None:
+            steer = self._evade_steering(ego, others, edges, evade[1], steer)
+            reasons["evade"] = True
         if self.cfg.grip_steer_limit:
             cap = self.grip_steer_cap(ego.speed)
             if abs(steer) > cap:
@@ -1290,6 +1354,12 @@ class Shield:
         if signal_bound is not None and accel > signal_bound:
             accel = signal_bound
             reasons["signal"] = True
+        escaping = self._changing and evade is not None and self._target_rel == -evade[1]
+        if evade is not None and not (escaping and evade[2] > self.cfg.evade_brake_within_s):
+            evade_bound = self._evade_accel(ego, evade[0], evade[2])
+            if evade_bound is not None and accel > evade_bound:
+                accel = evade_bound
+                reasons["evade"] = True
 
         out = make_action(s_final, accel)
         self.intervened = bool(np.any(np.abs(out - make_action(steer_in, accel_in)) > _CHANGE_EPS))
@@ -1690,22 +1760,110 @@ class Shield:
         err = max(ego.offset, 0.0) if left else min(ego.offset, 0.0)
         return clip_unit(tracking_steering(ego.heading_error, err, self.tracking))
 
-    def lane_change_steering(self, ego: EgoState) -> float:
+    def lane_change_steering(self, ego: EgoState, lat_speed_mps: float | None = None) -> float:
         """Steering of a lane change (or its abort): eq 20 towards the target lane's centre
         with the lateral error clipped to ``e_max = v_lat eta_1 e_scale / (eta_2 v)``, the error
         at which eq 20's steady heading, ``eta_2 e / (eta_1 e_scale)``, moves the car across
-        at ``lane_change_lat_speed_mps``: a gentle change at any speed, not a full-lock swerve."""
+        at ``lane_change_lat_speed_mps`` (or ``lat_speed_mps``): a gentle change at any speed,
+        not a full-lock swerve."""
+        return self._steer_to_offset(ego, self._target_rel * ego.lane_width, lat_speed_mps)
+
+    def _steer_to_offset(
+        self, ego: EgoState, target_m: float, lat_speed_mps: float | None = None
+    ) -> float:
+        """Eq 20 towards the lateral position ``target_m`` [m, ego-lane frame], crossing at
+        about ``lat_speed_mps`` (default ``lane_change_lat_speed_mps``)."""
         tr = self.tracking
-        err = ego.offset - self._target_rel * ego.lane_width
+        err = ego.offset - target_m
         if tr.eta_2 > 0.0:
-            e_max = (
-                self.cfg.lane_change_lat_speed_mps
-                * tr.eta_1
-                * tr.e_scale_m
-                / (tr.eta_2 * max(ego.v_long, 1.0))
-            )
+            v_lat = self.cfg.lane_change_lat_speed_mps if lat_speed_mps is None else lat_speed_mps
+            e_max = v_lat * tr.eta_1 * tr.e_scale_m / (tr.eta_2 * max(ego.v_long, 1.0))
             err = min(max(err, -e_max), e_max)
         return clip_unit(tracking_steering(ego.heading_error, err, tr))
+
+    def intruder(self, ego: EgoState, others: Sequence[Other]) -> tuple[Other, float, float] | None:
+        """Rule 9: the car closing in from the side soonest, its side (+1 left, -1 right) and
+        the time until its lateral gap closes at its lateral speed [s]; None if there is none.
+
+        A car beside the ego (lateral gap > 0) moving towards it at ``evade_closing_min_mps``
+        or more, whose lateral gap closes within ``evade_horizon_s``, and which overlaps the
+        ego along the lane at some time before that (both holding their speeds)."""
+        cfg = self.cfg
+        best: tuple[Other, float, float] | None = None
+        for o in others:
+            gap = lateral_gap(ego, o, self.limits)
+            if gap <= 0.0:
+                continue
+            side = 1.0 if o.d >= ego.offset else -1.0
+            closing = -side * o.v_lat
+            if closing < cfg.evade_closing_min_mps:
+                continue
+            t_hit = gap / closing
+            if t_hit > cfg.evade_horizon_s:
+                continue
+            half = 0.5 * (self.limits.length_m + o.length)
+            s_end = o.s + (o.v_long - ego.v_long) * t_hit
+            if min(o.s, s_end) >= half or max(o.s, s_end) <= -half:
+                continue  # never alongside before contact: rule 1's (ahead) or its (behind)
+            if best is None or t_hit < best[2]:
+                best = (o, side, t_hit)
+        return best
+
+    def _evade_steering(
+        self, ego: EgoState, others: Sequence[Other], edges: RoadEdges, side: float, steer: float
+    ) -> float:
+        """Rule 9 (a): the steering away from an intruder on ``side``: a lane change away where
+        that lane exists and is safe (started here), else towards the far side of the own
+        lane; never less far away than ``steer``."""
+        away = -int(side)
+        in_junction = self._lanes is not None and self._lanes.in_junction
+        if self._changing and self._target_rel == away:
+            pass  # already moving away
+        elif (
+            not in_junction
+            and self.lane_exists(ego, edges, away)
+            and self.lane_safe(ego, others, away)
+        ):
+            self._changing, self._crossed, self._target_rel = True, False, away
+        else:
+            if self._changing:
+                self._end_lane_change()
+            room = max(0.0, 0.5 * ego.lane_width - 0.5 * self.limits.width_m - 0.2)
+            cmd = self._steer_to_offset(ego, away * room, self.cfg.evade_lat_speed_mps)
+            return min(steer, cmd) if side > 0 else max(steer, cmd)
+        cmd = self.lane_change_steering(ego, self.cfg.evade_lat_speed_mps)
+        return min(steer, cmd) if side > 0 else max(steer, cmd)
+
+    def _evade_accel(self, ego: EgoState, o: Other, t_hit: float) -> float | None:
+        """Rule 9 (b): the acceleration command bound that drops the ego back behind the
+        intruder ``o`` where that clears the overlap along the lane sooner than passing it
+        (None: pass, or already clear): braking at ``b_min`` if that clears it before the
+        lateral contact ``t_hit`` from now, else at full brake."""
+        clear = 0.5 * (self.limits.length_m + o.length) + self.cfg.evade_long_margin_m
+        if abs(o.s) >= clear:
+            return None
+        dv = o.v_long - ego.v_long
+        b_max = self.limits.max_decel_mps2
+
+        def reach(target: float, accel: float) -> float:
+            # smallest t >= 0 with o.s + dv t + accel t^2 / 2 = target (inf: never)
+            a2, b1, c0 = 0.5 * accel, dv, o.s - target
+            if abs(a2) < 1e-12:
+                t = -c0 / b1 if abs(b1) > 1e-12 else math.inf
+                return t if t >= 0.0 else math.inf
+            disc = b1 * b1 - 4.0 * a2 * c0
+            if disc < 0.0:
+                return math.inf
+            roots = [(-b1 - math.sqrt(disc)) / (2 * a2), (-b1 + math.sqrt(disc)) / (2 * a2)]
+            ok = [t for t in roots if t >= 0.0]
+            return min(ok) if ok else math.inf
+
+        t_pass = reach(-clear, -self._a_cap(ego))
+        t_back_max = reach(clear, b_max)
+        if t_pass < t_back_max:
+            return None
+        b = self.b_min_ego if reach(clear, self.b_min_ego) <= t_hit else b_max
+        return self.command_for_accel(-b, ego)
 
     def grip_steer_cap(self, speed: float) -> float:
         """Rule 8: the largest steering command in [0, 1] whose steady-state lateral

@@ -68,6 +68,9 @@ from drl_safety.world.vehicle import (
 )
 
 CONTACT_CHECK_M = 1.0  # exact footprint test for pairs closer than this (parallel estimate) [m]
+#: A collision SUMO reports for our ego counts only with the footprints this close [m]
+#: (:meth:`SumoDrivingEnv._sumo_contact`).
+SUMO_CONTACT_TOL_M = 0.1
 _NO_COLLISION: dict[str, Any] = {
     "collision_kind": None,
     "collision_other_id": None,
@@ -141,6 +144,22 @@ class _HistoryEntry(NamedTuple):
     ego_lat: float
     ego_v_long: float
     types: tuple[str, ...] = ()
+
+
+def sumo_contact_confirmed(
+    partners: Sequence[str],
+    ids: Sequence[str],
+    gaps: NDArray[np.float64],
+    tol_m: float = SUMO_CONTACT_TOL_M,
+) -> bool:
+    """Whether SUMO's report of a collision between the ego and ``partners`` is a contact:
+    some partner's footprint gap (``gaps``, aligned with the neighbour ``ids``) is at most
+    ``tol_m``, or a partner is not among the neighbours (nothing to check it against), or
+    SUMO named no partner (its word stands)."""
+    if not partners:
+        return True
+    index = {vid: i for i, vid in enumerate(ids)}
+    return any(index.get(v) is None or float(gaps[index[v]]) <= tol_m for v in partners)
 
 
 class SumoDrivingEnv(gym.Env[Obs, NDArray[np.float32]]):
@@ -960,9 +979,29 @@ class SumoDrivingEnv(gym.Env[Obs, NDArray[np.float32]]):
                 hits = near[overlap]
                 dx, dy = nb.xy[hits, 0] - st.x, nb.xy[hits, 1] - st.y
                 hit = int(hits[np.argmin(np.hypot(dx, dy))])
-        if not collided:
-            collided = self.sim.ego_collided()
+        if not collided and self.sim.ego_collided():
+            collided = self._sumo_contact(nb, gaps)  # the other: from SUMO's list
         return float(gaps.min()), ttc, collided, hit
+
+    def _sumo_contact(self, nb: Neighbours, gaps: NDArray[np.float64]) -> bool:
+        """Whether a collision SUMO reported for the ego is a contact.
+
+        SUMO's own driver: SUMO's word. Our ego: SUMO's check without the sublane model is one
+        lane at a time (positions along the lane, lateral positions ignored), so it also flags a
+        car that shares a lane with the ego while apart across it: a car in a continuous lane
+        change (``lane_change_duration_s``) has a shadow in the next lane, and our ego, placed
+        with ``moveToXY``, straddles lanes. Such a report counts only where the two footprints
+        are within ``SUMO_CONTACT_TOL_M`` (SUMO's bumper-to-bumper check flags gaps that the
+        footprints see as a few centimetres), or where the other vehicle is not among the
+        neighbours (nothing to check it against)."""
+        if self.config.ego_driver == "sumo":
+            return True
+        partners = [
+            c.victim if c.collider == EGO_ID else c.collider
+            for c in self.sim.collisions()
+            if EGO_ID in (c.collider, c.victim)
+        ]
+        return sumo_contact_confirmed(partners, nb.ids, gaps)
 
     # ----------------------------------------------------------------------------- misc
     def render(self) -> NDArray[np.uint8] | None:
