@@ -433,3 +433,31 @@ def test_ray_pool_survives_failures_and_gives_the_rows_of_the_local_pool(
     assert ray_rows["1"]["status"] == "crashed"
     for seed in ("0", "2"):
         assert without_wall([ray_rows[seed]]) == without_wall([local_rows[seed]])
+
+
+def test_only_rows_reruns_the_listed_rows_alone(scenario_file: Path, tmp_path: Path) -> None:
+    """--only-rows runs just the (scenario, controller, seed) rows listed in a CSV, and they
+    equal the same rows of a full run; a listed row outside the batch, a file without the
+    key columns and a missing file are errors before anything runs."""
+    full = tmp_path / "full.csv"
+    args = [str(scenario_file), "--controllers", "tracking", "--seeds", "3", "--workers", "1"]
+    assert batch.main([*args, "--out", str(full), "--no-progress"]) == 0
+    listed = tmp_path / "listed.csv"
+    pd.DataFrame({"scenario": ["tiny"], "controller": ["tracking"], "seed": [2]}).to_csv(
+        listed, index=False
+    )
+    only = tmp_path / "only.csv"
+    assert batch.main([*args, "--out", str(only), "--only-rows", str(listed), "--no-progress"]) == 0
+    rows = read_rows(only)
+    assert [r["seed"] for r in rows] == ["2"]
+    assert without_wall(rows) == without_wall([r for r in read_rows(full) if r["seed"] == "2"])
+    outside = tmp_path / "outside.csv"
+    pd.DataFrame({"scenario": ["tiny"], "controller": ["tracking"], "seed": [7]}).to_csv(
+        outside, index=False
+    )
+    no_key = tmp_path / "no_key.csv"
+    pd.DataFrame({"scenario": ["tiny"], "seed": [1]}).to_csv(no_key, index=False)
+    for bad in (outside, no_key, tmp_path / "missing.csv"):
+        out = tmp_path / f"x_{bad.stem}.csv"
+        assert batch.main([*args, "--out", str(out), "--only-rows", str(bad)]) == 2
+        assert not out.exists()

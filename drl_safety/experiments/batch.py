@@ -34,6 +34,7 @@ seed, same row), so videos can be made from a finished batch.
 from __future__ import annotations
 
 import argparse
+import csv
 import importlib.util
 import math
 import os
@@ -383,6 +384,38 @@ def make_jobs(
     return jobs
 
 
+def select_rows(jobs: Sequence[Job], path: Path) -> list[Job]:
+    """The jobs whose (scenario, controller, seed) is a row of the CSV ``path`` (``--only-rows``:
+    e.g. the collision rows of an earlier run, to rerun them after a change). Every listed row
+    must be one of ``jobs``; ConfigError naming the file otherwise, before anything runs."""
+    if not path.is_file():
+        raise ConfigError("batch", "--only-rows", str(path), "file not found")
+    need = ("scenario", "controller", "seed")
+    with path.open(newline="") as fh:
+        reader = csv.DictReader(fh)
+        if reader.fieldnames is None or not set(need) <= set(reader.fieldnames):
+            raise ConfigError("batch", "--only-rows", str(path), f"needs the columns {need}")
+        wanted: set[tuple[str, str, int]] = set()
+        for n, row in enumerate(reader, start=2):
+            try:
+                wanted.add((row["scenario"], row["controller"], int(row["seed"])))
+            except ValueError:
+                raise ConfigError(
+                    "batch", "--only-rows", str(path), f"line {n}: seed {row['seed']!r}"
+                ) from None
+    by_key = {job.key: job for job in jobs}
+    missing = sorted(wanted - by_key.keys())
+    if missing:
+        raise ConfigError(
+            "batch",
+            "--only-rows",
+            str(path),
+            f"{len(missing)} rows are no job of this batch (its scenarios x controllers x "
+            f"seeds), e.g. {missing[0]}",
+        )
+    return [job for job in jobs if job.key in wanted]
+
+
 #: Keys a ``--video-rows`` selector may name.
 VIDEO_KEYS = ("scenario", "controller", "seed")
 
@@ -629,6 +662,13 @@ def build_parser() -> argparse.ArgumentParser:
         help="rows to record: 'scenario=S,seed=3;controller=C' (';' = or, ',' = and) or 'all'",
     )
     p.add_argument("--video-format", choices=("gif", "mp4"), default="gif")
+    p.add_argument(
+        "--only-rows",
+        type=Path,
+        default=None,
+        help="run only the (scenario, controller, seed) rows listed in this CSV (e.g. the "
+        "collision rows of an earlier run)",
+    )
     p.add_argument("--backend", choices=("local", "ray"), default="local")
     p.add_argument("--ray-address", default=None, help="address of a running Ray cluster")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
@@ -666,6 +706,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             traces_dir=args.traces,
             videos=video_spec(args),
         )
+        if args.only_rows is not None:
+            jobs = select_rows(jobs, args.only_rows)
         with make_pool(
             args.backend, args.workers, timeout_s=args.timeout_s, ray_address=args.ray_address
         ) as pool:
