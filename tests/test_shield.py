@@ -689,27 +689,38 @@ def test_rule_3b_is_off_without_a_tight_turn() -> None:
 def test_rule_8_caps_steering_at_the_grip_of_the_speed() -> None:
     """By hand, default car (L 2.7 m, cornering limit 7.848 m/s^2, understeer gradient
     K = 1400 / 2.7 (1.5 / 90 000 - 1.2 / 100 000) = 0.0024198 rad/(m/s^2), full lock
-    0.366519 rad): at 22 m/s atan(2.7 x 7.848 / 22^2) + K 7.848 = 0.043749 + 0.018990 =
-    0.062742 rad = 0.17118 of full lock; at 30 m/s 0.023539 + 0.018990 = 0.042530 rad =
-    0.11604; at 5 m/s 0.7221 rad would be needed, so full lock is allowed."""
+    0.366519 rad): held, at 22 m/s atan(2.7 x 7.848 / 22^2) + K 7.848 = 0.043749 + 0.018990 =
+    0.062742 rad = 0.17118 of full lock; at 30 m/s 0.11604; at 5 m/s full lock.
+
+    One step (response time 0.1 s, yaw lag 0.2 s: e = exp(-0.5) = 0.60653) from a car going
+    straight may ask for the lateral acceleration 7.848 / (1 - e) = 19.946 m/s^2 (it gets only
+    1 - e of the way there before the next decision): atan(2.7 x 19.946 / 484) + K 19.946 =
+    0.159073 rad = 0.43402 of lock. Once the model says the car is at the limit, the held cap
+    0.17118 is the bound on that side and the other side opens to -0.69416."""
     shield = Shield(ConstantController(0.9, 0.0), step_length_s=DT)  # on by default
     assert shield.limits.understeer_gradient_rad_per_mps2 == pytest.approx(0.0024198, rel=1e-4)
     assert shield.grip_steer_cap(22.0) == pytest.approx(0.17118, rel=1e-4)
     assert shield.grip_steer_cap(30.0) == pytest.approx(0.11604, rel=1e-4)
     assert shield.grip_steer_cap(5.0) == 1.0
     assert shield.grip_steer_cap(0.0) == 1.0
+    assert shield.grip_steer_bounds(22.0, 0.0) == pytest.approx((-0.43402, 0.43402), abs=1e-4)
+    assert shield.grip_steer_bounds(22.0, 7.848) == pytest.approx((-0.69416, 0.17118), abs=1e-4)
     grip = FLAG_NAMES.index("grip")
-    out = shield.act(make_obs(v=22.0))
-    assert abs(out[0]) <= shield.grip_steer_cap(22.0) + 1e-6
+    out = shield.act(make_obs(v=22.0))  # 0.9 from straight: capped at 0.434
+    assert out[0] == pytest.approx(0.43402, abs=1e-3)
     assert shield.last_commands["flags"][grip] == 1.0
-    out = shield.act(make_obs(v=5.0, limit=25.0))
-    assert shield.last_commands["flags"][grip] == 0.0
+    for _ in range(30):  # held: the model's lateral acceleration settles at the limit
+        out = shield.act(make_obs(v=22.0))
+    assert out[0] == pytest.approx(0.17118, abs=1e-3)
+    flipper = Shield(ConstantController(0.3, 0.0), step_length_s=DT)
+    assert flipper.act(make_obs(v=22.0))[0] == pytest.approx(0.3)  # a short 0.3 is left alone
+    assert flipper.last_commands["flags"][grip] == 0.0
     off = Shield(
         ConstantController(0.9, 0.0), ShieldConfig(grip_steer_limit=False), step_length_s=DT
     )
     off.act(make_obs(v=22.0))
     assert off.last_commands["flags"][grip] == 0.0
-    # Half the grip: the cap's lateral acceleration halves.
+    # Half the grip: the held cap's lateral acceleration halves.
     half = Shield(
         ConstantController(0.9, 0.0), ShieldConfig(grip_lat_accel_fraction=0.5), step_length_s=DT
     )

@@ -116,14 +116,19 @@ action for exactly one step, with no delay and no brake lag (``world/vehicle.py`
    ``b_min``), as SUMO's LC2013 makes its own drivers do (``lcOvertakeRight`` 0; the law in
    most of Europe); flag ``longitudinal``.
 
-8. **Grip** (``grip_steer_limit``, on by default; :meth:`Shield.grip_steer_cap`; flag
-   ``grip``): the steering is capped where its steady-state lateral acceleration (linear
-   single-track model: wheel angle ``atan(L a_y / v^2) + K a_y``, ``K`` the understeer
-   gradient) would exceed the cornering limit, as a car's stability control keeps
-   it from sliding. A bang-bang learner commands full lock at highway speed, six times what
-   the tyres hold at 22 m/s; the car slides (seen: 26 degrees of heading error, 6.5 m/s
-   sideways, into the next lane under full braking in ``stress_ramp_merge_heavy`` seed 9), and
-   the lateral and edge predictions above, kinematic, do not hold for a sliding car.
+8. **Grip** (``grip_steer_limit``, on by default; :meth:`Shield.grip_steer_bounds`; flag
+   ``grip``): the steering is bounded so that the car's lateral acceleration one response
+   time on stays within the cornering limit, as a car's stability control keeps it from
+   sliding. The model: each command's steady-state lateral acceleration (linear single-track:
+   wheel angle ``atan(L a_y / v^2) + K a_y``, ``K`` the understeer gradient), approached at
+   the yaw lag ``yaw_lag_s`` from the lateral acceleration the model holds for the car now
+   (updated from the shield's own commands). Held, a command settles at the steady-state cap
+   (:meth:`Shield.grip_steer_cap`, 17 % of full lock at 22 m/s); a short one may ask for more
+   (43 % from straight at 22 m/s), so a bang-bang learner's flipping steering is mostly left
+   alone. A bang-bang learner holding full lock at highway speed asks for six times what the
+   tyres hold at 22 m/s; the car slides (seen: 26 degrees of heading error, 6.5 m/s sideways,
+   into the next lane under full braking in ``stress_ramp_merge_heavy`` seed 9), and the
+   lateral and edge predictions above, kinematic, do not hold for a sliding car.
 
 9. **Evade a car closing in from the side** (``evade_intruders``, on by default;
    :meth:`Shield.intruder`; flag ``evade``): a car beside the ego (footprints apart across the
@@ -667,8 +672,9 @@ class ShieldConfig(Config):
     )
     grip_steer_limit: bool = param(
         True,
-        help="rule 8: no steering beyond the tyres' grip at this speed (what stability control "
-        "does): |wheel angle| <= atan(wheelbase grip_lat_accel_fraction a_lat_max / v^2)",
+        help="rule 8: no steering that takes the car past the tyres' grip within the response "
+        "time (what stability control does; a first-order lateral-acceleration model with the "
+        "yaw lag)",
     )
     grip_lat_accel_fraction: float = param(
         1.0,
@@ -1259,6 +1265,7 @@ class Shield:
         self._lanes: LaneChoice | None = None  # this step's laneChoice key (None: no key)
         self._turn_steps = -1  # rule 3b: steps since the junction (-1: not steering)
         self._path_speed = math.inf  # rule 3b's speed limit of this step [m/s]
+        self._a_lat_model = 0.0  # rule 8: the lateral acceleration its yaw-lag model predicts
         self.signals.reset()
 
     def _end_lane_change(self) -> None:
@@ -1303,9 +1310,9 @@ class Shield:
             steer = self._evade_steering(ego, others, edges, evade[1], steer)
             reasons["evade"] = True
         if self.cfg.grip_steer_limit:
-            cap = self.grip_steer_cap(ego.speed)
-            if abs(steer) > cap:
-                steer = math.copysign(cap, steer)
+            lo_g, hi_g = self.grip_steer_bounds(ego.speed, self._a_lat_model)
+            if not lo_g <= steer <= hi_g:
+                steer = min(max(steer, lo_g), hi_g)
                 reasons["grip"] = True
 
         # Lateral (vehicles) and road edge: the command, held for the response time, must
@@ -1379,6 +1386,7 @@ class Shield:
                 commands[f"inner/{k}"] = np.asarray(v, dtype=np.float32)
         self.last_commands = commands
         self._prev_offset = ego.offset
+        self._a_lat_model = self._lat_accel_after(ego.speed, float(out[0]), self._a_lat_model)
         return out
 
     # -- lateral and edge clamps --------------------------------------------------------
@@ -1889,6 +1897,55 @@ class Shield:
         a_y = self.cfg.grip_lat_accel_fraction * lim.lateral_accel_max_mps2
         delta = math.atan(lim.wheelbase_m * a_y / v2) + lim.understeer_gradient_rad_per_mps2 * a_y
         return min(1.0, max(delta, 0.0) / lim.max_wheel_angle_rad)
+
+    def _wheel_angle_for(self, speed: float, a_lat: float) -> float:
+        """Steady-state wheel angle [rad] for lateral acceleration ``a_lat`` (signed) at
+        ``speed``: ``atan(L a / v^2) + K a`` (linear single-track model)."""
+        lim = self.limits
+        v2 = max(speed * speed, 1e-6)
+        return (
+            math.atan(lim.wheelbase_m * a_lat / v2) + lim.understeer_gradient_rad_per_mps2 * a_lat
+        )
+
+    def _steady_lat_accel(self, speed: float, steer: float) -> float:
+        """Steady-state lateral acceleration [m/s^2] of steering command ``steer`` at ``speed``
+        (the inverse of :meth:`_wheel_angle_for`, by bisection; signed)."""
+        delta = clip_unit(steer) * self.limits.max_wheel_angle_rad
+        if speed <= 0.1 or delta == 0.0:
+            return 0.0
+        lo, hi = 0.0, 1e4
+        target = abs(delta)
+        if self._wheel_angle_for(speed, hi) < target:
+            return math.copysign(hi, delta)
+        for _ in range(60):
+            mid = 0.5 * (lo + hi)
+            lo, hi = (mid, hi) if self._wheel_angle_for(speed, mid) < target else (lo, mid)
+        return math.copysign(0.5 * (lo + hi), delta)
+
+    def _lat_accel_after(self, speed: float, steer: float, a_now: float) -> float:
+        """Rule 8's model: the lateral acceleration one response time after commanding
+        ``steer``, from ``a_now``: first order towards the steady state with the yaw lag."""
+        e = math.exp(-self.rho_s / self.cfg.yaw_lag_s)
+        return self._steady_lat_accel(speed, steer) * (1.0 - e) + a_now * e
+
+    def grip_steer_bounds(self, speed: float, a_now: float = 0.0) -> tuple[float, float]:
+        """Rule 8: (lo, hi) steering commands whose lateral acceleration one response time on
+        stays within ``grip_lat_accel_fraction`` of the cornering limit, with the car's lateral
+        acceleration approaching each command's steady state :meth:`_steady_lat_accel` at the
+        yaw lag from ``a_now`` (the shield's own estimate of it, from the commands it gave).
+
+        Held, a command settles at :meth:`grip_steer_cap`; a short one may ask for more, as
+        long as the car does not get there before the next decision (as stability control
+        acts on the car's state, not on the steering wheel): a bang-bang learner's steering
+        flipping every step is left alone, full lock held at 22 m/s is not."""
+        g = self.cfg.grip_lat_accel_fraction * self.limits.lateral_accel_max_mps2
+        e = math.exp(-self.rho_s / self.cfg.yaw_lag_s)
+        a_hi = (g - a_now * e) / (1.0 - e)
+        a_lo = (-g - a_now * e) / (1.0 - e)
+        lock = self.limits.max_wheel_angle_rad
+        hi = clip_unit(self._wheel_angle_for(speed, a_hi) / lock)
+        lo = clip_unit(self._wheel_angle_for(speed, a_lo) / lock)
+        return lo, hi
 
     def lane_acceptable(
         self, ego: EgoState, others: Sequence[Other], edges: RoadEdges, side: int
