@@ -461,3 +461,30 @@ def test_only_rows_reruns_the_listed_rows_alone(scenario_file: Path, tmp_path: P
         out = tmp_path / f"x_{bad.stem}.csv"
         assert batch.main([*args, "--out", str(out), "--only-rows", str(bad)]) == 2
         assert not out.exists()
+
+
+def test_code_version_is_dirty_only_for_changes_that_can_change_a_row(tmp_path: Path) -> None:
+    """In a git checkout: clean after the commit; an edited README keeps it clean; an edited
+    file under drl_safety/ or scenarios/ makes it "-dirty"; outside git, the bare version."""
+    import subprocess
+
+    def git(*args: str) -> None:
+        subprocess.run(["git", "-C", str(tmp_path), *args], check=True, capture_output=True)
+
+    git("init", "-q")
+    git("config", "user.email", "t@example.com")
+    git("config", "user.name", "t")
+    for rel in ("drl_safety/x.py", "scenarios/s.toml", "README.md"):
+        (tmp_path / rel).parent.mkdir(parents=True, exist_ok=True)
+        (tmp_path / rel).write_text("a\n")
+    git("add", "-A")
+    git("commit", "-qm", "c")
+    clean = batch.code_version(tmp_path)
+    assert "+" in clean and not clean.endswith("-dirty")
+    (tmp_path / "README.md").write_text("b\n")
+    assert batch.code_version(tmp_path) == clean
+    for rel in ("drl_safety/x.py", "scenarios/s.toml"):
+        (tmp_path / rel).write_text("b\n")
+        assert batch.code_version(tmp_path) == clean + "-dirty"
+        (tmp_path / rel).write_text("a\n")
+    assert batch.code_version(tmp_path / "nowhere") == batch.__version__

@@ -235,20 +235,45 @@ class ResultsFile:
         self.close()
 
 
-def code_version() -> str:
-    """Package version, plus ``git describe --always --dirty`` of the checkout if available."""
-    root = REPO_ROOT
+#: The paths whose changes can change a results row (``code_version``'s "-dirty"): the code,
+#: the shipped policies, the scenarios, the networks and the dependencies; not the README, the
+#: results, the tests or the benchmarks.
+RESULT_PATHS = ("drl_safety", "scenarios", "sumo_net", "pyproject.toml")
+
+
+def code_version(root: Path = REPO_ROOT) -> str:
+    """Package version, plus ``git describe --tags --always`` of the checkout if available and
+    "-dirty" where a tracked file under :data:`RESULT_PATHS` has uncommitted changes (an edit
+    of the README while a batch runs leaves its rows' version clean)."""
     try:
         described = subprocess.run(
-            ["git", "-C", str(root), "describe", "--tags", "--always", "--dirty"],
+            ["git", "-C", str(root), "describe", "--tags", "--always"],
+            capture_output=True,
+            text=True,
+            timeout=10,
+            check=True,
+        ).stdout.strip()
+        changed = subprocess.run(
+            [
+                "git",
+                "-C",
+                str(root),
+                "status",
+                "--porcelain",
+                "--untracked-files=no",
+                "--",
+                *RESULT_PATHS,
+            ],
             capture_output=True,
             text=True,
             timeout=10,
             check=True,
         ).stdout.strip()
     except (OSError, subprocess.SubprocessError):
-        described = ""
-    return f"{__version__}+{described}" if described else __version__
+        return __version__
+    if not described:
+        return __version__
+    return f"{__version__}+{described}" + ("-dirty" if changed else "")
 
 
 def sumo_version() -> str:
