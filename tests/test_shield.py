@@ -696,8 +696,12 @@ def test_rule_8_caps_steering_at_the_grip_of_the_speed() -> None:
     straight may ask for the lateral acceleration 7.848 / (1 - e) = 19.946 m/s^2 (it gets only
     1 - e of the way there before the next decision): atan(2.7 x 19.946 / 484) + K 19.946 =
     0.159073 rad = 0.43402 of lock. Once the model says the car is at the limit, the held cap
-    0.17118 is the bound on that side and the other side opens to -0.69416."""
-    shield = Shield(ConstantController(0.9, 0.0), step_length_s=DT)  # on by default
+    0.17118 is the bound on that side and the other side opens to -0.69416. (All at the grip
+    fraction 1.0; the default, 1.25, scales the lateral accelerations.)"""
+    assert ShieldConfig().grip_steer_limit and ShieldConfig().grip_lat_accel_fraction == 1.25
+    shield = Shield(
+        ConstantController(0.9, 0.0), ShieldConfig(grip_lat_accel_fraction=1.0), step_length_s=DT
+    )
     assert shield.limits.understeer_gradient_rad_per_mps2 == pytest.approx(0.0024198, rel=1e-4)
     assert shield.grip_steer_cap(22.0) == pytest.approx(0.17118, rel=1e-4)
     assert shield.grip_steer_cap(30.0) == pytest.approx(0.11604, rel=1e-4)
@@ -712,7 +716,9 @@ def test_rule_8_caps_steering_at_the_grip_of_the_speed() -> None:
     for _ in range(30):  # held: the model's lateral acceleration settles at the limit
         out = shield.act(make_obs(v=22.0))
     assert out[0] == pytest.approx(0.17118, abs=1e-3)
-    flipper = Shield(ConstantController(0.3, 0.0), step_length_s=DT)
+    flipper = Shield(
+        ConstantController(0.3, 0.0), ShieldConfig(grip_lat_accel_fraction=1.0), step_length_s=DT
+    )
     assert flipper.act(make_obs(v=22.0))[0] == pytest.approx(0.3)  # a short 0.3 is left alone
     assert flipper.last_commands["flags"][grip] == 0.0
     off = Shield(
@@ -729,9 +735,10 @@ def test_rule_8_caps_steering_at_the_grip_of_the_speed() -> None:
 
 
 def test_rule_8_keeps_the_car_inside_its_grip_on_the_env_model() -> None:
-    """On the env's own car (world/vehicle.py, non-linear tyres), steering held at the cap
-    from 15 to 40 m/s peaks at 75-90 % of the cornering limit; full lock at 30 m/s goes
-    past it (the transient grip, up to mu g) and scrubs off more than 5 m/s in 3 s."""
+    """On the env's own car (world/vehicle.py, non-linear tyres), steering held at the default
+    cap (fraction 1.25) from 15 to 40 m/s peaks at 90-98 % of the cornering limit; full lock
+    at 30 m/s goes past it (the transient grip, up to mu g) and scrubs off more than 5 m/s in
+    3 s."""
     model = VehicleModel(VehicleParams())
     shield = Shield(ConstantController(0.0, 0.0), step_length_s=DT)
     for v in (15.0, 20.0, 30.0, 40.0):
@@ -741,7 +748,7 @@ def test_rule_8_keeps_the_car_inside_its_grip_on_the_env_model() -> None:
         for _ in range(50):
             s = model.step(s, cap, 0.0, DT)
             peak = max(peak, abs(s.ay))
-        assert 0.75 * 7.848 <= peak <= 0.9 * 7.848, (v, peak)
+        assert 0.9 * 7.848 <= peak <= 0.98 * 7.848, (v, peak)
     s_lock = model.reset(0.0, 0.0, 0.0, 30.0)
     peak = 0.0
     for _ in range(30):

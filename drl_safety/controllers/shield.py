@@ -122,13 +122,15 @@ action for exactly one step, with no delay and no brake lag (``world/vehicle.py`
    sliding. The model: each command's steady-state lateral acceleration (linear single-track:
    wheel angle ``atan(L a_y / v^2) + K a_y``, ``K`` the understeer gradient), approached at
    the yaw lag ``yaw_lag_s`` from the lateral acceleration the model holds for the car now
-   (updated from the shield's own commands). Held, a command settles at the steady-state cap
-   (:meth:`Shield.grip_steer_cap`, 17 % of full lock at 22 m/s); a short one may ask for more
-   (43 % from straight at 22 m/s), so a bang-bang learner's flipping steering is mostly left
-   alone. A bang-bang learner holding full lock at highway speed asks for six times what the
-   tyres hold at 22 m/s; the car slides (seen: 26 degrees of heading error, 6.5 m/s sideways,
-   into the next lane under full braking in ``stress_ramp_merge_heavy`` seed 9), and the
-   lateral and edge predictions above, kinematic, do not hold for a sliding car.
+   (updated from the shield's own commands), with the limit scaled by
+   ``grip_lat_accel_fraction`` (1.25: the linear model overstates what saturating tyres give;
+   held at the cap, the env's car reaches 93-95 % of its limit). Held, a command settles at
+   the steady-state cap (:meth:`Shield.grip_steer_cap`, 21 % of full lock at 22 m/s); a short
+   one may ask for more (54 % from straight at 22 m/s), so a bang-bang learner's flipping
+   steering is mostly left alone. A learner holding full lock at highway speed asks for five
+   times what the tyres hold at 22 m/s; the car slides (seen: 26 degrees of heading error,
+   6.5 m/s sideways, into the next lane under full braking in ``stress_ramp_merge_heavy`` seed
+   9), and the lateral and edge predictions above, kinematic, do not hold for a sliding car.
 
 9. **Evade a car closing in from the side** (``evade_intruders``, on by default;
    :meth:`Shield.intruder`; flag ``evade``): a car beside the ego (footprints apart across the
@@ -677,11 +679,12 @@ class ShieldConfig(Config):
         "yaw lag)",
     )
     grip_lat_accel_fraction: float = param(
-        1.0,
+        1.25,
         gt=0.0,
         le=2.0,
-        help="rule 8's steady-state lateral acceleration as a share of the cornering limit "
-        "(linear tyres: in their non-linear range the car reaches about 80 % of it)",
+        help="rule 8's steady-state lateral acceleration of the linear model as a share of the "
+        "cornering limit: the env's car, its tyres saturating, reaches 93-95 % of the limit "
+        "at 1.25 (83-84 % at 1.0, where it ran wide out of a curve it could take)",
     )
     keep_right: bool = param(
         True,
