@@ -1893,13 +1893,11 @@ class Shield:
         wheel angle the tyres can hold); the car then slides, and no lateral or edge
         prediction of the shield (a kinematic model) holds for a car that slides.
         """
-        lim = self.limits
-        v2 = speed * speed
-        if v2 <= 0.0:
+        if speed <= 0.0:
             return 1.0
-        a_y = self.cfg.grip_lat_accel_fraction * lim.lateral_accel_max_mps2
-        delta = math.atan(lim.wheelbase_m * a_y / v2) + lim.understeer_gradient_rad_per_mps2 * a_y
-        return min(1.0, max(delta, 0.0) / lim.max_wheel_angle_rad)
+        a_y = self.cfg.grip_lat_accel_fraction * self.limits.lateral_accel_max_mps2
+        delta = self._wheel_angle_for(speed, a_y)
+        return min(1.0, max(delta, 0.0) / self.limits.max_wheel_angle_rad)
 
     def _wheel_angle_for(self, speed: float, a_lat: float) -> float:
         """Steady-state wheel angle [rad] for lateral acceleration ``a_lat`` (signed) at
