@@ -1828,21 +1828,20 @@ class Shield:
         lane; never less far away than ``steer``."""
         away = -int(side)
         in_junction = self._lanes is not None and self._lanes.in_junction
-        if self._changing and self._target_rel == away:
-            pass  # already moving away
-        elif (
+        already_away = self._changing and self._target_rel == away
+        if already_away or (
             not in_junction
             and self.lane_exists(ego, edges, away)
             and self.lane_safe(ego, others, away)
         ):
-            self._changing, self._crossed, self._target_rel = True, False, away
+            self._changing, self._crossed = True, self._crossed and already_away
+            self._target_rel = away
+            target = away * ego.lane_width  # the centre of the lane away from it
         else:
-            if self._changing:
-                self._end_lane_change()
+            self._end_lane_change()
             room = max(0.0, 0.5 * ego.lane_width - 0.5 * self.limits.width_m - 0.2)
-            cmd = self._steer_to_offset(ego, away * room, self.cfg.evade_lat_speed_mps)
-            return min(steer, cmd) if side > 0 else max(steer, cmd)
-        cmd = self.lane_change_steering(ego, self.cfg.evade_lat_speed_mps)
+            target = away * room  # the far side of its own lane
+        cmd = self._steer_to_offset(ego, target, self.cfg.evade_lat_speed_mps)
         return min(steer, cmd) if side > 0 else max(steer, cmd)
 
     def _evade_accel(self, ego: EgoState, o: Other, t_hit: float) -> float | None:
@@ -1877,22 +1876,12 @@ class Shield:
         return self.command_for_accel(-b, ego)
 
     def grip_steer_cap(self, speed: float) -> float:
-        """Rule 8: the largest steering command in [0, 1] whose steady-state lateral
-        acceleration is ``grip_lat_accel_fraction`` of the cornering limit ``a``; 1 at speeds
-        where full lock stays inside it.
-
-        The steady-state wheel angle of the linear single-track model (the env's car in its
-        linear range) for lateral acceleration ``a`` at speed ``v``:
-        ``delta = atan(L a / v^2) + K a`` (geometry plus the understeer gradient ``K``). The
-        kinematic part alone (``K = 0``) would cap the steering at about half the angle the
-        car needs for its grip at 30 m/s (the understeer halves the yaw rate there), too tight
-        for an evasive manoeuvre; with ``K`` the car, measured on the env's model, reaches
-        about 80 % of the grip at the cap (the tyres' non-linear range).
-
-        Why: a bang-bang learner commands full lock at highway speed (at 22 m/s six times the
-        wheel angle the tyres can hold); the car then slides, and no lateral or edge
-        prediction of the shield (a kinematic model) holds for a car that slides.
-        """
+        """Rule 8: the largest steering command in [0, 1] that, held, settles at the lateral
+        acceleration ``grip_lat_accel_fraction`` of the cornering limit (the steady state of
+        :meth:`_wheel_angle_for`, the linear single-track model with the understeer gradient);
+        1 at speeds where full lock stays inside it. What :meth:`grip_steer_bounds` allows once
+        the car is at the limit; at the default fraction 1.25 the env's car, its tyres
+        saturating, reaches 93-95 % of its cornering limit there."""
         if speed <= 0.0:
             return 1.0
         a_y = self.cfg.grip_lat_accel_fraction * self.limits.lateral_accel_max_mps2

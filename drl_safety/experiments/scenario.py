@@ -211,6 +211,11 @@ class ScenarioFile(Config):
             raise self.fail("seeds", "seeds must be distinct", list(self.seeds))
 
     @property
+    def draw_name(self) -> str:
+        """The scenario name the ranges are drawn under (``ranges_as``, else ``name``)."""
+        return self.ranges_as or self.name
+
+    @property
     def seed_list(self) -> tuple[int, ...]:
         """The seeds: 0..N-1 for a count N, else the list given."""
         return tuple(range(self.seeds)) if isinstance(self.seeds, int) else self.seeds
@@ -504,7 +509,7 @@ def parse_scenario(data: Mapping[str, Any], source: Path) -> Scenario:
         return _parse_concrete(data, source)
     seeds = ScenarioFile.from_dict(rg.substitute(data, ranges, [r.lo for r in ranges]), str(source))
     for seed in seeds.seed_list:
-        values = rg.draw(ranges, seed, seeds.ranges_as or seeds.name)
+        values = rg.draw(ranges, seed, seeds.draw_name)
         try:
             _parse_concrete(rg.substitute(data, ranges, values), source)
         except ConfigError as err:
