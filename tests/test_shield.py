@@ -30,6 +30,7 @@ from drl_safety.controllers.shield import (
     parse_neighbours,
     predicted_lateral_extremes,
     road_edges,
+    steady_lat_accel,
 )
 from drl_safety.controllers.tracking import TrackingController
 from drl_safety.env.sensors import TRACK_PRESETS
@@ -325,6 +326,92 @@ def test_edge_bounds_keep_the_predicted_footprint_inside() -> None:
     assert bottom_more < -(edges.right - cfg.road_edge_margin_m)  # lo is the tightest bound
     top, _ = predicted_lateral_extremes(ego, hi, limits, cfg.edge_horizon_s)
     assert top <= edges.left - cfg.road_edge_margin_m + 1e-6
+
+
+def test_steady_lat_accel_solves_the_single_track_model() -> None:
+    # K = 0: the kinematic bicycle, a = v^2 tan(delta) / L.
+    kin = EgoLimits(understeer_gradient_rad_per_mps2=0.0)
+    assert steady_lat_accel(20.0, 0.05, kin) == pytest.approx(400.0 * math.tan(0.05) / 2.7)
+    # K = 0.0024 rad/(m/s^2), L = 2.7 m, v = 25 m/s, delta = 0.02 rad: small angles give
+    # a = delta / (L / v^2 + K) = 0.02 / (0.00432 + 0.0024) = 2.976 m/s^2; the exact root of
+    # delta = atan(L a / v^2) + K a lies a hair above it (atan is below its argument).
+    lim = EgoLimits(wheelbase_m=2.7, understeer_gradient_rad_per_mps2=0.0024)
+    a = steady_lat_accel(25.0, 0.02, lim)
+    assert a == pytest.approx(0.02 / (2.7 / 625.0 + 0.0024), rel=1e-3)
+    assert math.atan(2.7 * a / 625.0) + 0.0024 * a == pytest.approx(0.02, abs=1e-12)
+    assert steady_lat_accel(25.0, -0.02, lim) == pytest.approx(-a)
+    assert steady_lat_accel(0.05, 0.3, lim) == 0.0  # standing: no lateral acceleration
+
+
+def _vehicle_model_excursions(cfg: ShieldConfig) -> list[tuple[float, float]]:
+    """(predicted, real) left extreme [m] of the footprint: the env's vehicle model commanded
+    ``cmd`` for one step from a straight, turning or flipping state, then steering right as
+    hard as rule 8 allows until its course is back parallel; the prediction the shield's
+    lateral and edge rules make of it (road straight along the heading at the decision)."""
+    p = VehicleParams()
+    model = VehicleModel(p)
+    shield = Shield(ConstantController(0.0, 0.0), cfg, p, step_length_s=DT)
+    lim = shield.limits
+
+    def ext(psi: float) -> float:
+        return 0.5 * lim.width_m * abs(math.cos(psi)) + 0.5 * lim.length_m * abs(math.sin(psi))
+
+    out = []
+    for v in (8.0, 20.0, 35.0):
+        for prev in (-0.2, 0.0, 0.2):
+            for cmd in (0.02, 0.1, 0.4, 1.0):
+                st = model.reset(0.0, 0.0, 0.0, v)
+                a_m = 0.0
+                for _ in range(3 if prev else 0):
+                    lo, hi = shield.grip_steer_bounds(st.speed, a_m)
+                    c = min(max(prev, lo), hi)
+                    model.step(st, c, 0.0, DT)
+                    a_m = shield._lat_accel_after(st.speed, c, a_m)
+                x0, y0, psi0 = st.x, st.y, st.psi
+                lo, hi = shield.grip_steer_bounds(st.speed, a_m)
+                c = min(max(cmd, lo), hi)
+                course = math.atan2(st.vy, st.vx)
+                ego = ego_state(make_obs(v=st.speed, offset=0.0))
+                ego = type(ego)(
+                    st.speed * math.cos(course),
+                    st.speed * math.sin(course),
+                    st.speed,
+                    0.0,
+                    0.0,
+                    0.0,
+                    W,
+                    30.0,
+                )
+                top = shield._peaks(ego, c, 0.0)[0]
+                real = ext(0.0)
+                steer = c
+                for _ in range(40):
+                    model.step(st, steer, 0.0, DT)
+                    a_m = shield._lat_accel_after(st.speed, steer, a_m)
+                    y = -(st.x - x0) * math.sin(psi0) + (st.y - y0) * math.cos(psi0)
+                    real = max(real, y + ext(st.psi - psi0))
+                    if st.psi - psi0 + math.atan2(st.vy, st.vx) <= 0.0 and st.r <= 0.0:
+                        break
+                    steer = max(-1.0, shield.grip_steer_bounds(st.speed, a_m)[0])
+                out.append((top, real))
+    return out
+
+
+def test_lateral_predictions_cover_the_vehicle_model() -> None:
+    """Both lateral models (the kinematic default and ``lagged_lateral_model``) bound what the
+    env's car does within a few centimetres (both miss by up to 5 cm at most, inside the
+    0.3 m edge and 0.6 m vehicle margins), and the lagged one wastes less room."""
+    kin = _vehicle_model_excursions(ShieldConfig())
+    lag = _vehicle_model_excursions(ShieldConfig(lagged_lateral_model=True))
+    for rows in (kin, lag):
+        assert min(top - real for top, real in rows) >= -0.06
+    excess_kin = sum(top - real for top, real in kin) / len(kin)
+    excess_lag = sum(top - real for top, real in lag) / len(lag)
+    assert 0.0 < excess_lag < 0.8 * excess_kin
+    # From each state (4 commands, ascending) a bigger command is never predicted to move less.
+    for i in range(0, len(lag), 4):
+        tops = [top for top, _ in lag[i : i + 4]]
+        assert tops == sorted(tops)
 
 
 def kinematic_step(

@@ -151,13 +151,15 @@ def export_policy(
     obs_keys: Sequence[str] | None,
     obs_normalisation: Mapping[str, Any] | None = None,
     action_names: Sequence[str] | None = None,
+    action_mode: str = "direct",
     metadata: Mapping[str, Any] | None = None,
 ) -> Path:
     """Write ``actor.safetensors`` + ``policy.json`` into ``folder`` (each file atomically).
 
     ``obs_keys`` are the observation keys flattened (in order) by
     ``drl_safety.env.sensors.flatten``; None for a policy over a plain Box observation.
-    ``obs_normalisation`` describes how the flat vector is normalised; ``metadata`` holds
+    ``obs_normalisation`` describes how the flat vector is normalised; ``action_mode`` what
+    the actor's outputs mean (:mod:`drl_safety.controllers.commands`); ``metadata`` holds
     training facts (steps, wall time, seed, command, ...), plain JSON types only.
     """
     from safetensors.numpy import save
@@ -181,6 +183,7 @@ def export_policy(
         "obs_dim": agent.obs_dim,
         "action_dim": agent.action_dim,
         "action_names": list(action_names) if action_names is not None else None,
+        "action_mode": action_mode,
         "obs_normalisation": dict(obs_normalisation or {}),
         "actor_hidden": list(agent.config.actor_hidden),
         "critic_hidden": list(agent.config.critic_hidden),

@@ -17,7 +17,7 @@ from typing import Any
 
 import numpy as np
 
-from drl_safety.errors import CheckpointError
+from drl_safety.errors import CheckpointError, ConfigError
 from drl_safety.paths import DEFAULT_POLICY_DIR
 
 POLICY_FORMAT = "drl_safety.ddpg.policy"
@@ -100,6 +100,18 @@ class DDPGPolicy:
             for w, b, act in weights
         ]
         self._flatten: Any = None
+        from drl_safety.controllers.commands import check_action_mode, make_commands
+
+        try:
+            self.action_mode = check_action_mode(self.spec.get("action_mode", "direct"))
+        except ConfigError as exc:
+            raise CheckpointError(f"{source}: policy.json: {exc}") from None
+        self._commands = make_commands(self.action_mode)
+        if self._commands is not None and self.obs_keys is None:
+            raise CheckpointError(
+                f"{source}: action_mode {self.action_mode!r} needs an observation dict "
+                "(obs_keys), this policy has a flat observation"
+            )
 
     @classmethod
     def load(cls, path: str | Path | None = None) -> DDPGPolicy:
@@ -188,8 +200,8 @@ class DDPGPolicy:
             )
         return x
 
-    def act(self, obs: Mapping[str, np.ndarray] | np.ndarray) -> np.ndarray:
-        """Action (2,) float32 (steering, acceleration) in [-1, 1]."""
+    def output(self, obs: Mapping[str, np.ndarray] | np.ndarray) -> np.ndarray:
+        """The actor's outputs (2,) float32 in [-1, 1], in the policy's action mode."""
         x = self.flat_obs(obs)
         for w, b, activation in self._layers:
             x = x @ w + b
@@ -198,6 +210,16 @@ class DDPGPolicy:
             elif activation == "tanh":
                 np.tanh(x, out=x)
         return np.clip(x, -1.0, 1.0).astype(np.float32, copy=False)
+
+    def act(self, obs: Mapping[str, np.ndarray] | np.ndarray) -> np.ndarray:
+        """Command (2,) float32 (steering, acceleration) in [-1, 1]: the actor's outputs, or
+        (``action_mode`` ``lat_accel_speed``, :mod:`drl_safety.controllers.commands`) the
+        commands they ask for in this observation."""
+        out = self.output(obs)
+        if self._commands is None:
+            return out
+        assert isinstance(obs, Mapping)  # checked at load: such a policy has obs_keys
+        return self._commands(out, obs)
 
 
 def _check_normalisation(spec: Mapping[str, Any], spec_file: Path) -> None:

@@ -53,7 +53,7 @@ from dataclasses import dataclass, field
 from datetime import datetime
 from pathlib import Path
 from types import FrameType
-from typing import Any, Literal
+from typing import Any, Literal, SupportsFloat
 
 import gymnasium as gym
 import numpy as np
@@ -161,10 +161,20 @@ class TrainConfig(Config):
         4, ge=1, le=1000, help="validation circuits (seeds 10000..), one episode each"
     )
     validation_max_steps: int = param(1000, gt=0, help="steps of one validation episode")
+    action_mode: str = param(
+        "direct",
+        help="what the actor's two outputs mean (drl_safety.controllers.commands): direct (the "
+        "paper's steering and throttle/brake) or lat_accel_speed (a lateral acceleration and a "
+        "target speed relative to the limit)",
+    )
 
     def check(self) -> None:
+        from drl_safety.controllers.commands import ACTION_MODES
         from drl_safety.env.presets import OBS_PRESETS
         from drl_safety.world.road_generator import parse_seeds
+
+        if self.action_mode not in ACTION_MODES:
+            raise self.fail("action_mode", f"unknown action mode; known: {list(ACTION_MODES)}")
 
         if self.obs_preset not in OBS_PRESETS:
             raise self.fail(
@@ -204,6 +214,7 @@ class TrainingEnv:
     # (index permutation, signs) mirroring a flat observation left <-> right, where defined
     mirror: tuple[np.ndarray, np.ndarray] | None = None
     make: Callable[[str, Mapping[str, Any]], gym.Env[Any, Any]] | None = None  # net -> env
+    action_mode: str = "direct"  # drl_safety.controllers.commands
 
     def switch_net(self, net: str, **overrides: Any) -> None:
         """Replace the env by one on ``net`` (same keys and options; SUMO restarts at the next
@@ -223,11 +234,35 @@ class TrainingEnv:
         return obs[perm] * sign, action * MIRROR_ACTION, next_obs[perm] * sign
 
 
+class CommandActions(gym.Wrapper[Any, Any, Any, Any]):
+    """The env seen through an action mode (:mod:`drl_safety.controllers.commands`): each
+    action is turned into the env's (steering, acceleration) command in the observation the
+    policy acted on; the replay buffer stores the policy's own outputs."""
+
+    def __init__(self, env: gym.Env[Any, Any], commands: Callable[[np.ndarray, Any], np.ndarray]):
+        super().__init__(env)
+        self._commands = commands
+        self._obs: Any = None
+
+    def reset(self, **kwargs: Any) -> tuple[Any, dict[str, Any]]:
+        obs, info = self.env.reset(**kwargs)
+        self._obs = obs
+        return obs, info
+
+    def step(self, action: Any) -> tuple[Any, SupportsFloat, bool, bool, dict[str, Any]]:
+        if self._obs is None:
+            raise RuntimeError("CommandActions.step before reset")
+        obs, reward, terminated, truncated, info = self.env.step(self._commands(action, self._obs))
+        self._obs = obs
+        return obs, reward, terminated, truncated, info
+
+
 def make_env(
     env_id: str,
     net: str,
     env_options: Mapping[str, Any],
     obs_keys: Sequence[str] | None = None,
+    action_mode: str = "direct",
 ) -> TrainingEnv:
     """Build the training env: the one place to adapt when the env's keyword arguments change.
 
@@ -238,12 +273,16 @@ def make_env(
     [-1, 1] are rescaled to its bounds.
     """
     if env_id == ENV_ID:
+        from drl_safety.controllers.commands import ACTION_NAMES, make_commands
         from drl_safety.env import sensors
         from drl_safety.world.road_networks import resolve_net
 
+        commands = make_commands(action_mode)
+
         def make(net: str, overrides: Mapping[str, Any]) -> gym.Env[Any, Any]:
             options = {**env_options, **overrides}
-            return gym.make(env_id, net_file=str(resolve_net(net)), **options)
+            env = gym.make(env_id, net_file=str(resolve_net(net)), **options)
+            return env if commands is None else CommandActions(env, commands)
 
         env = make(net, {})
         keys = tuple(sensors.DDPG_KEYS if obs_keys is None else obs_keys)
@@ -269,9 +308,10 @@ def make_env(
             2,
             keys,
             normalisation,
-            ("steering", "acceleration"),
+            ACTION_NAMES[action_mode],
             mirror,
             make,
+            action_mode,
         )
 
     env = gym.make(env_id, **env_options)
@@ -526,6 +566,7 @@ class RunOptions:
     progress: bool = True
     argv: tuple[str, ...] = ()
     obs_preset: str | None = None  # None: the --config [train] table's, else "lane"
+    action_mode: str | None = None  # None: the [train] table's, else "direct"
     roads: str | None = None  # None: the [train] table's, else train unless --net is given
     reward: str | None = None  # None: the [env] table's, else lane_limit
     seeds: range | None = None  # --seeds: independent runs in out/seed-<s>/ (multiseed)
@@ -536,7 +577,7 @@ class RunOptions:
 
     @property
     def train_overrides(self) -> dict[str, Any]:
-        return {"obs_preset": self.obs_preset, "roads": self.roads}
+        return {"obs_preset": self.obs_preset, "roads": self.roads, "action_mode": self.action_mode}
 
     @property
     def command(self) -> str:
@@ -579,7 +620,9 @@ def start_fresh(opts: RunOptions) -> Run:
         state.net = f"generated training roads {train_cfg.train_roads}"
         state.road_seed = _draw_road(episode_rng, train_cfg)
     keys = preset_keys(train_cfg.obs_preset) if env_id == ENV_ID else None
-    tenv = make_env(env_id, state.env_net(), env_options, keys)
+    if train_cfg.action_mode != "direct" and env_id != ENV_ID:
+        raise ConfigError("--action-mode", "action_mode", train_cfg.action_mode, f"needs {ENV_ID}")
+    tenv = make_env(env_id, state.env_net(), env_options, keys, train_cfg.action_mode)
     if opts.mirror and tenv.mirror is None:
         tenv.env.close()
         raise ConfigError("--mirror", "mirror", True, "this env has no left-right mirror image")
@@ -628,7 +671,8 @@ def resume(opts: RunOptions) -> Run:
             )
     _check_resumed_train_config(opts, state)
     keys = preset_keys(state.train_config.obs_preset) if state.env_id == ENV_ID else None
-    tenv = make_env(state.env_id, state.env_net(), state.env_options, keys)
+    mode = state.train_config.action_mode
+    tenv = make_env(state.env_id, state.env_net(), state.env_options, keys, mode)
     episode_rng = np.random.default_rng()
     episode_rng.bit_generator.state = json.loads(state.episode_rng)
     return Run(agent, tenv, state, episode_rng, state.save_buffer or opts.save_buffer)
@@ -948,6 +992,7 @@ class Trainer:
             obs_keys=tenv.obs_keys,
             obs_normalisation=tenv.obs_normalisation,
             action_names=tenv.action_names,
+            action_mode=tenv.action_mode,
             metadata=meta,
         )
 
@@ -1091,6 +1136,14 @@ def _add_learner_and_seed_arguments(parser: argparse.ArgumentParser) -> None:
         "error, width, limit, curvature ahead) or paper (the paper's 33)",
     )
     parser.add_argument(
+        "--action-mode",
+        choices=("direct", "lat_accel_speed"),
+        default=None,
+        help="what the actor's outputs mean: direct (default, the paper's steering and "
+        "throttle/brake) or lat_accel_speed (lateral acceleration and target speed over the "
+        "limit; drl_safety.controllers.commands)",
+    )
+    parser.add_argument(
         "--roads",
         choices=("net", "train"),
         default=None,
@@ -1183,6 +1236,7 @@ def parse_options(argv: Sequence[str] | None = None) -> RunOptions:
         progress=args.progress,
         argv=argv,
         obs_preset=args.obs_preset,
+        action_mode=args.action_mode,
         roads=args.roads,
         reward=args.reward,
         seeds=seeds,

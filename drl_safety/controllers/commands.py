@@ -1,0 +1,137 @@
+"""Action modes: what a learned policy's two outputs mean, and how they become the env's
+(steering, acceleration) commands. Pure numpy, from the observation dict only.
+
+- ``direct`` (the paper's; every policy trained before this module): the outputs *are* the
+  env's commands, steering as a fraction of full lock, acceleration as a throttle (> 0) or brake
+  (< 0) fraction.
+- ``lat_accel_speed`` (beyond the paper): output 0 is a **lateral acceleration** command,
+  ``u0 * lat_accel_max`` (the cornering limit of :class:`~drl_safety.controllers.shield.
+  EgoLimits`), turned into the wheel angle of the linear single-track model's steady state,
+  ``atan(L a / v^2) + K a`` (``K`` the understeer gradient; :func:`wheel_angle_for`); output 1
+  is a **target speed** ``(1 + u1) / 2 * speed_ratio_max`` times the lane's ``speedLimit``,
+  held by a proportional law ``speed_gain_per_s * (v_target - v)`` converted to a throttle
+  fraction of the full-throttle bound or to the brake command that gives at least that
+  deceleration (the shield's own conversion).
+
+Why the second mode: with ``direct``, the steering that matters at highway speed is a sliver of
+the output range (at 30 m/s a command of 0.1 asks for 12 m/s^2, past the grip), so the actor's
+smallest changes and its exploration noise are lateral jerks, and every policy we trained
+steered bang-bang (README, Training); and the speed limit is something the policy must learn
+to find in its inputs rather than the unit of its output. A lateral-acceleration and
+target-speed interface is how production driving stacks command a car (curvature and speed
+set-points); the vehicle's response (lag, saturation, slip) is still the env's, unchanged.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass
+
+import numpy as np
+
+from drl_safety.config import Config, param
+from drl_safety.controllers.shield import EgoLimits, ego_state
+from drl_safety.errors import ConfigError
+
+ACTION_MODES = ("direct", "lat_accel_speed")
+DEFAULT_ACTION_MODE = "direct"
+ACTION_NAMES = {
+    "direct": ("steering", "acceleration"),
+    "lat_accel_speed": ("lateral_acceleration", "target_speed"),
+}
+
+
+def check_action_mode(mode: object, source: str = "action_mode") -> str:
+    """``mode`` if it is a known action mode, else a ConfigError naming it."""
+    if not isinstance(mode, str) or mode not in ACTION_MODES:
+        raise ConfigError(
+            source, "action_mode", mode, f"unknown action mode; known: {ACTION_MODES}"
+        )
+    return mode
+
+
+def wheel_angle_for(v_mps: float, lat_accel_mps2: float, limits: EgoLimits) -> float:
+    """Steady-state front wheel angle [rad, signed] for lateral acceleration
+    ``lat_accel_mps2`` at ``v_mps`` (linear single-track: ``atan(L a / v^2) + K a``); the
+    inverse of :func:`drl_safety.controllers.shield.steady_lat_accel`."""
+    v2 = max(v_mps * v_mps, 1e-6)
+    a = lat_accel_mps2
+    return math.atan(limits.wheelbase_m * a / v2) + limits.understeer_gradient_rad_per_mps2 * a
+
+
+@dataclass(frozen=True)
+class LatAccelSpeedConfig(Config):
+    """Gains of the ``lat_accel_speed`` action mode."""
+
+    speed_ratio_max: float = param(
+        1.1, gt=0.0, le=2.0, help="the target speed at output +1, as a share of the speed limit"
+    )
+    speed_gain_per_s: float = param(
+        1.5, gt=0.0, le=20.0, unit="1/s", help="acceleration asked per m/s of speed error"
+    )
+    lat_accel_fraction: float = param(
+        1.0, gt=0.0, le=1.5, help="the lateral acceleration at output +-1, share of the grip"
+    )
+
+
+class LatAccelSpeedCommands:
+    """``(u_lat, u_speed) -> (steering, acceleration)`` commands (module docstring)."""
+
+    def __init__(
+        self, limits: EgoLimits | None = None, cfg: LatAccelSpeedConfig | None = None
+    ) -> None:
+        self.limits = EgoLimits() if limits is None else limits
+        self.cfg = LatAccelSpeedConfig() if cfg is None else cfg
+
+    def steering(self, u_lat: float, v_mps: float) -> float:
+        """Steering command in [-1, 1] for output ``u_lat`` at speed ``v_mps``."""
+        lim = self.limits
+        a = min(max(u_lat, -1.0), 1.0) * self.cfg.lat_accel_fraction * lim.lateral_accel_max_mps2
+        delta = wheel_angle_for(max(v_mps, 1.0), a, lim)
+        return min(max(delta / lim.max_wheel_angle_rad, -1.0), 1.0)
+
+    def target_speed(self, u_speed: float, speed_limit_mps: float) -> float:
+        """Target speed [m/s] for output ``u_speed`` under ``speed_limit_mps``."""
+        u = min(max(u_speed, -1.0), 1.0)
+        return 0.5 * (1.0 + u) * self.cfg.speed_ratio_max * speed_limit_mps
+
+    def acceleration(self, u_speed: float, v_mps: float, speed_limit_mps: float) -> float:
+        """Acceleration command in [-1, 1]: throttle fraction or brake command for the
+        proportional law towards :meth:`target_speed`."""
+        want = self.cfg.speed_gain_per_s * (self.target_speed(u_speed, speed_limit_mps) - v_mps)
+        lim = self.limits
+        if want < 0.0:
+            return -lim.brake_command(-want)
+        cap = lim.drive_accel(v_mps)
+        return 1.0 if cap <= 0.0 else min(1.0, want / cap)
+
+    def __call__(self, action: np.ndarray, obs: Mapping[str, np.ndarray]) -> np.ndarray:
+        """The env command (2,) float32 for the policy output ``action`` in observation
+        ``obs`` (reads ``speedX``, ``speedY``, ``laneHeadingError`` and ``speedLimit``)."""
+        a = np.asarray(action, dtype=np.float64).reshape(-1)
+        if a.shape != (2,) or not np.all(np.isfinite(a)):
+            raise ValueError(f"action {action!r}: expected 2 finite values")
+        ego = ego_state(obs)
+        return np.array(
+            [self.steering(a[0], ego.speed), self.acceleration(a[1], ego.speed, ego.speed_limit)],
+            dtype=np.float32,
+        )
+
+
+def make_commands(mode: str) -> LatAccelSpeedCommands | None:
+    """The converter of action mode ``mode`` (None: ``direct``, the outputs are the commands)."""
+    check_action_mode(mode)
+    return None if mode == "direct" else LatAccelSpeedCommands()
+
+
+__all__ = [
+    "ACTION_MODES",
+    "ACTION_NAMES",
+    "DEFAULT_ACTION_MODE",
+    "LatAccelSpeedCommands",
+    "LatAccelSpeedConfig",
+    "check_action_mode",
+    "make_commands",
+    "wheel_angle_for",
+]

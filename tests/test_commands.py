@@ -1,0 +1,159 @@
+"""Action modes (drl_safety.controllers.commands): the conversion by hand, a policy that
+records its mode, and the lat_accel_speed mode driving a real SUMO circle."""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from drl_safety.agents import DDPGAgent, DDPGConfig
+from drl_safety.agents.checkpoint import export_policy
+from drl_safety.controllers.commands import (
+    ACTION_MODES,
+    LatAccelSpeedCommands,
+    check_action_mode,
+    wheel_angle_for,
+)
+from drl_safety.controllers.ddpg_policy import DDPGPolicy
+from drl_safety.controllers.shield import EgoLimits, steady_lat_accel
+from drl_safety.errors import CheckpointError, ConfigError
+from drl_safety.experiments.training import TrainConfig
+
+LIM = EgoLimits()  # L 2.7 m, lock 0.366519 rad, grip 7.848 m/s^2, K 0.00241975 rad/(m/s^2)
+
+
+def test_lateral_output_is_the_single_track_wheel_angle_by_hand() -> None:
+    c = LatAccelSpeedCommands(LIM)
+    # u 0.5 at 25 m/s: a = 3.924 m/s^2; delta = atan(2.7 * 3.924 / 625) + K * 3.924
+    # = 0.0169501 + 0.0094953 = 0.0264454 rad = 0.072152 of full lock.
+    assert c.steering(0.5, 25.0) == pytest.approx(0.072152, abs=1e-6)
+    assert c.steering(-0.5, 25.0) == pytest.approx(-0.072152, abs=1e-6)
+    assert c.steering(0.0, 25.0) == 0.0
+    # At walking pace the grip needs more than full lock: clipped.
+    assert c.steering(1.0, 3.0) == 1.0
+    # Out-of-range outputs are clipped to +-1 first.
+    assert c.steering(7.0, 25.0) == c.steering(1.0, 25.0)
+    # The inverse of the shield's steady state.
+    for v, a in ((10.0, 2.0), (30.0, -6.0)):
+        assert steady_lat_accel(v, wheel_angle_for(v, a, LIM), LIM) == pytest.approx(a)
+
+
+def test_speed_output_is_a_target_over_the_limit_held_proportionally() -> None:
+    c = LatAccelSpeedCommands(LIM)
+    assert c.target_speed(1.0, 25.0) == pytest.approx(27.5)  # 1.1 x the limit
+    assert c.target_speed(-1.0, 25.0) == 0.0
+    assert c.target_speed(2.0 * 0.9 / 1.1 - 1.0, 25.0) == pytest.approx(22.5)
+    # 20 m/s towards 22.5: want 1.5 x 2.5 = 3.75 m/s^2 of 3.982 at full throttle: 0.94173.
+    assert c.acceleration(2.0 * 0.9 / 1.1 - 1.0, 20.0, 25.0) == pytest.approx(3.75 / 3.982)
+    # 20 m/s towards 13.75: 9.375 m/s^2 of braking, more than the 9.0555 at full brake.
+    assert c.acceleration(0.0, 20.0, 25.0) == -1.0
+    # 20 m/s towards 19: 1.5 m/s^2, the brake command interpolated in the table (0.4821 per
+    # 1/20 of the pedal): 1.5 / 0.4821 / 20 = 0.15557.
+    u = 2.0 * 19.0 / 27.5 - 1.0
+    assert c.acceleration(u, 20.0, 25.0) == pytest.approx(-1.5 / 0.4821 / 20.0, abs=2e-4)
+
+
+def test_modes_are_checked_by_name() -> None:
+    assert check_action_mode("direct") == "direct" and "lat_accel_speed" in ACTION_MODES
+    with pytest.raises(ConfigError, match=r"action_mode.*steer_angle"):
+        check_action_mode("steer_angle")
+    with pytest.raises(ConfigError, match="action_mode"):
+        TrainConfig(action_mode="speedy")
+    with pytest.raises(ValueError, match="2 finite"):
+        LatAccelSpeedCommands()(np.array([np.nan, 0.0]), {})
+
+
+def _policy(tmp_path: Path, mode: str) -> Path:
+    from drl_safety.env import sensors
+    from drl_safety.env.presets import preset_keys
+
+    keys = preset_keys("lane")
+    dim = sensors.flat_size(keys)
+    agent = DDPGAgent(dim, 2, DDPGConfig(actor_hidden=(8, 8), critic_hidden=(8, 8)), seed=0)
+    divisors = {k: float(sensors.OBS_LAYOUT[k][3]) for k in keys}
+    return export_policy(
+        agent,
+        tmp_path / mode,
+        obs_keys=keys,
+        obs_normalisation={"divisors": divisors},
+        action_mode=mode,
+    )
+
+
+def test_a_policy_applies_its_recorded_mode(tmp_path: Path) -> None:
+    from drl_safety.env.spaces import observation_space
+
+    space = observation_space()
+    space.seed(3)
+    obs = space.sample()
+    obs.update(
+        speedX=np.array([20.0], np.float32),
+        speedY=np.array([0.0], np.float32),
+        laneHeadingError=np.array([0.0], np.float32),
+        speedLimit=np.array([25.0], np.float32),
+    )
+    direct = DDPGPolicy.load(_policy(tmp_path, "direct"))
+    assert direct.action_mode == "direct"
+    assert np.array_equal(direct.act(obs), direct.output(obs))
+    folder = _policy(tmp_path, "lat_accel_speed")
+    pol = DDPGPolicy.load(folder)
+    u = pol.output(obs)
+    want = LatAccelSpeedCommands()(u, obs)
+    assert np.array_equal(pol.act(obs), want) and not np.array_equal(want, u)
+    spec = json.loads((folder / "policy.json").read_text())
+    (folder / "policy.json").write_text(json.dumps(dict(spec, action_mode="telepathy")))
+    with pytest.raises(CheckpointError, match="telepathy"):
+        DDPGPolicy.load(folder)
+
+
+def test_lat_accel_speed_holds_a_target_speed_and_the_circle_in_sumo(env_factory) -> None:
+    """Outputs chosen by hand (the circle's lateral acceleration v^2 kappa plus a lane-offset
+    correction; a target of 90 % of the limit): the car settles at the target speed within
+    2 % and stays within 0.3 m of its lane centre: the conversion drives the real env."""
+    pytest.importorskip("libsumo")
+    env = env_factory("circle", ego_speed=5.0, max_steps=600)
+    commands = LatAccelSpeedCommands()
+    obs, _ = env.reset(seed=0)
+    u_speed = 2.0 * 0.9 / commands.cfg.speed_ratio_max - 1.0
+    speeds, offsets = [], []
+    for _ in range(600):
+        v = float(obs["speedX"][0])
+        kappa = float(obs["curvatureAhead"][0])
+        heading = -float(obs["laneHeadingError"][0])  # car minus lane, left +
+        a = v * v * kappa - 1.0 * float(obs["laneOffset"][0]) - 4.0 * v * math.sin(heading)
+        u_lat = a / LIM.lateral_accel_max_mps2
+        obs, _, terminated, truncated, info = env.step(commands([u_lat, u_speed], obs))
+        assert not terminated, info.get("termination")
+        speeds.append(float(obs["speedX"][0]) / float(obs["speedLimit"][0]))
+        offsets.append(abs(float(obs["laneOffset"][0])))
+        if truncated:
+            break
+    assert np.median(speeds[-200:]) == pytest.approx(0.9, abs=0.02)
+    assert max(offsets[-200:]) < 0.3
+
+
+def test_training_in_lat_accel_speed_mode_records_it_and_resume_keeps_it(tmp_path: Path) -> None:
+    """``--action-mode lat_accel_speed`` on the real SUMO env: the exported policy says so and
+    drives through the converter; a resume asking for another mode is refused by name."""
+    pytest.importorskip("libsumo")
+    from drl_safety.experiments.training import main
+
+    cfg = tmp_path / "c.toml"
+    cfg.write_text(
+        "[ddpg]\nactor_hidden = [32]\ncritic_hidden = [32, 32]\nlearning_starts = 50\n"
+        "batch_size = 16\nbuffer_size = 1000\n[env]\nmax_steps = 100\n"
+    )
+    out = tmp_path / "run"
+    args = ["--net", "straight_1lane", "--out", str(out), "--config", str(cfg), "--no-progress"]
+    assert main([*args, "--steps", "150", "--action-mode", "lat_accel_speed"]) == 0
+    pol = DDPGPolicy.load(out / "policy")
+    assert pol.action_mode == "lat_accel_speed"
+    assert pol.spec["action_names"] == ["lateral_acceleration", "target_speed"]
+    assert pol.spec["training"]["train"]["action_mode"] == "lat_accel_speed"
+    with pytest.raises(ConfigError, match="action_mode"):
+        main([*args, "--steps", "200", "--resume", "--action-mode", "direct"])
+    assert main([*args, "--steps", "200", "--resume"]) == 0
