@@ -105,6 +105,17 @@ def test_a_policy_applies_its_recorded_mode(tmp_path: Path) -> None:
     want = LatAccelSpeedCommands()(u, obs)
     assert np.array_equal(pol.act(obs), want) and not np.array_equal(want, u)
     spec = json.loads((folder / "policy.json").read_text())
+    # Its gains come from policy.json too: at speed_ratio_max 1.0, output +1 is the limit.
+    (folder / "policy.json").write_text(
+        json.dumps(dict(spec, action_config={"speed_ratio_max": 1.0}))
+    )
+    capped = DDPGPolicy.load(folder)
+    assert capped._commands is not None and capped._commands.target_speed(1.0, 25.0) == 25.0
+    (folder / "policy.json").write_text(
+        json.dumps(dict(spec, action_config={"speed_ratio_max": -1.0}))
+    )
+    with pytest.raises(CheckpointError, match="speed_ratio_max"):
+        DDPGPolicy.load(folder)
     (folder / "policy.json").write_text(json.dumps(dict(spec, action_mode="telepathy")))
     with pytest.raises(CheckpointError, match="telepathy"):
         DDPGPolicy.load(folder)
@@ -154,6 +165,7 @@ def test_training_in_lat_accel_speed_mode_records_it_and_resume_keeps_it(tmp_pat
     assert pol.action_mode == "lat_accel_speed"
     assert pol.spec["action_names"] == ["lateral_acceleration", "target_speed"]
     assert pol.spec["training"]["train"]["action_mode"] == "lat_accel_speed"
+    assert pol.spec["action_config"] == {"speed_ratio_max": 1.1}
     with pytest.raises(ConfigError, match="action_mode"):
         main([*args, "--steps", "200", "--resume", "--action-mode", "direct"])
     assert main([*args, "--steps", "200", "--resume"]) == 0

@@ -152,14 +152,16 @@ def export_policy(
     obs_normalisation: Mapping[str, Any] | None = None,
     action_names: Sequence[str] | None = None,
     action_mode: str = "direct",
+    action_config: Mapping[str, Any] | None = None,
     metadata: Mapping[str, Any] | None = None,
 ) -> Path:
     """Write ``actor.safetensors`` + ``policy.json`` into ``folder`` (each file atomically).
 
     ``obs_keys`` are the observation keys flattened (in order) by
     ``drl_safety.env.sensors.flatten``; None for a policy over a plain Box observation.
-    ``obs_normalisation`` describes how the flat vector is normalised; ``action_mode`` what
-    the actor's outputs mean (:mod:`drl_safety.controllers.commands`); ``metadata`` holds
+    ``obs_normalisation`` describes how the flat vector is normalised; ``action_mode`` (and
+    ``action_config``, its gains) what the actor's outputs mean
+    (:mod:`drl_safety.controllers.commands`); ``metadata`` holds
     training facts (steps, wall time, seed, command, ...), plain JSON types only.
     """
     from safetensors.numpy import save
@@ -184,6 +186,7 @@ def export_policy(
         "action_dim": agent.action_dim,
         "action_names": list(action_names) if action_names is not None else None,
         "action_mode": action_mode,
+        "action_config": dict(action_config or {}),
         "obs_normalisation": dict(obs_normalisation or {}),
         "actor_hidden": list(agent.config.actor_hidden),
         "critic_hidden": list(agent.config.critic_hidden),

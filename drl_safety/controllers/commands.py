@@ -119,10 +119,12 @@ class LatAccelSpeedCommands:
         )
 
 
-def make_commands(mode: str) -> LatAccelSpeedCommands | None:
+def make_commands(
+    mode: str, cfg: LatAccelSpeedConfig | None = None
+) -> LatAccelSpeedCommands | None:
     """The converter of action mode ``mode`` (None: ``direct``, the outputs are the commands)."""
     check_action_mode(mode)
-    return None if mode == "direct" else LatAccelSpeedCommands()
+    return None if mode == "direct" else LatAccelSpeedCommands(cfg=cfg)
 
 
 __all__ = [

@@ -100,13 +100,20 @@ class DDPGPolicy:
             for w, b, act in weights
         ]
         self._flatten: Any = None
-        from drl_safety.controllers.commands import check_action_mode, make_commands
+        from drl_safety.controllers.commands import (
+            LatAccelSpeedConfig,
+            check_action_mode,
+            make_commands,
+        )
 
         try:
             self.action_mode = check_action_mode(self.spec.get("action_mode", "direct"))
+            action_cfg = LatAccelSpeedConfig.from_dict(
+                self.spec.get("action_config") or {}, "policy.json", "action_config."
+            )
         except ConfigError as exc:
             raise CheckpointError(f"{source}: policy.json: {exc}") from None
-        self._commands = make_commands(self.action_mode)
+        self._commands = make_commands(self.action_mode, action_cfg)
         if self._commands is not None and self.obs_keys is None:
             raise CheckpointError(
                 f"{source}: action_mode {self.action_mode!r} needs an observation dict "

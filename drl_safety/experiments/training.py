@@ -168,6 +168,21 @@ class TrainConfig(Config):
         "target speed relative to the limit)",
     )
 
+    action_speed_ratio_max: float = param(
+        1.1,
+        gt=0.0,
+        le=2.0,
+        help="lat_accel_speed: the target speed at the actor's output +1, as a share of the "
+        "speed limit (1.0: it cannot ask for more than the limit)",
+    )
+
+    @property
+    def action_config(self) -> dict[str, Any]:
+        """The action mode's gains, as recorded in policy.json (``action_config``)."""
+        if self.action_mode == "direct":
+            return {}
+        return {"speed_ratio_max": self.action_speed_ratio_max}
+
     def check(self) -> None:
         from drl_safety.controllers.commands import ACTION_MODES
         from drl_safety.env.presets import OBS_PRESETS
@@ -215,6 +230,7 @@ class TrainingEnv:
     mirror: tuple[np.ndarray, np.ndarray] | None = None
     make: Callable[[str, Mapping[str, Any]], gym.Env[Any, Any]] | None = None  # net -> env
     action_mode: str = "direct"  # drl_safety.controllers.commands
+    action_config: dict[str, Any] = field(default_factory=dict)  # its gains
 
     def switch_net(self, net: str, **overrides: Any) -> None:
         """Replace the env by one on ``net`` (same keys and options; SUMO restarts at the next
@@ -263,6 +279,7 @@ def make_env(
     env_options: Mapping[str, Any],
     obs_keys: Sequence[str] | None = None,
     action_mode: str = "direct",
+    action_config: Mapping[str, Any] | None = None,
 ) -> TrainingEnv:
     """Build the training env: the one place to adapt when the env's keyword arguments change.
 
@@ -273,11 +290,16 @@ def make_env(
     [-1, 1] are rescaled to its bounds.
     """
     if env_id == ENV_ID:
-        from drl_safety.controllers.commands import ACTION_NAMES, make_commands
+        from drl_safety.controllers.commands import (
+            ACTION_NAMES,
+            LatAccelSpeedConfig,
+            make_commands,
+        )
         from drl_safety.env import sensors
         from drl_safety.world.road_networks import resolve_net
 
-        commands = make_commands(action_mode)
+        action_cfg = LatAccelSpeedConfig.from_dict(action_config or {}, "train", "action_")
+        commands = make_commands(action_mode, action_cfg)
 
         def make(net: str, overrides: Mapping[str, Any]) -> gym.Env[Any, Any]:
             options = {**env_options, **overrides}
@@ -312,6 +334,7 @@ def make_env(
             mirror,
             make,
             action_mode,
+            dict(action_config or {}),
         )
 
     env = gym.make(env_id, **env_options)
@@ -622,7 +645,9 @@ def start_fresh(opts: RunOptions) -> Run:
     keys = preset_keys(train_cfg.obs_preset) if env_id == ENV_ID else None
     if train_cfg.action_mode != "direct" and env_id != ENV_ID:
         raise ConfigError("--action-mode", "action_mode", train_cfg.action_mode, f"needs {ENV_ID}")
-    tenv = make_env(env_id, state.env_net(), env_options, keys, train_cfg.action_mode)
+    tenv = make_env(
+        env_id, state.env_net(), env_options, keys, train_cfg.action_mode, train_cfg.action_config
+    )
     if opts.mirror and tenv.mirror is None:
         tenv.env.close()
         raise ConfigError("--mirror", "mirror", True, "this env has no left-right mirror image")
@@ -671,8 +696,10 @@ def resume(opts: RunOptions) -> Run:
             )
     _check_resumed_train_config(opts, state)
     keys = preset_keys(state.train_config.obs_preset) if state.env_id == ENV_ID else None
-    mode = state.train_config.action_mode
-    tenv = make_env(state.env_id, state.env_net(), state.env_options, keys, mode)
+    tcfg = state.train_config
+    tenv = make_env(
+        state.env_id, state.env_net(), state.env_options, keys, tcfg.action_mode, tcfg.action_config
+    )
     episode_rng = np.random.default_rng()
     episode_rng.bit_generator.state = json.loads(state.episode_rng)
     return Run(agent, tenv, state, episode_rng, state.save_buffer or opts.save_buffer)
@@ -993,6 +1020,7 @@ class Trainer:
             obs_normalisation=tenv.obs_normalisation,
             action_names=tenv.action_names,
             action_mode=tenv.action_mode,
+            action_config=tenv.action_config,
             metadata=meta,
         )
 
