@@ -165,7 +165,7 @@ def test_training_in_lat_accel_speed_mode_records_it_and_resume_keeps_it(tmp_pat
     assert pol.action_mode == "lat_accel_speed"
     assert pol.spec["action_names"] == ["lateral_acceleration", "target_speed"]
     assert pol.spec["training"]["train"]["action_mode"] == "lat_accel_speed"
-    assert pol.spec["action_config"] == {"speed_ratio_max": 1.1}
+    assert pol.spec["action_config"] == {"speed_ratio_max": 1.1, "lat_accel_fraction": 1.0}
     with pytest.raises(ConfigError, match="action_mode"):
         main([*args, "--steps", "200", "--resume", "--action-mode", "direct"])
     assert main([*args, "--steps", "200", "--resume"]) == 0

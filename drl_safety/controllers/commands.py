@@ -71,7 +71,12 @@ class LatAccelSpeedConfig(Config):
         1.5, gt=0.0, le=20.0, unit="1/s", help="acceleration asked per m/s of speed error"
     )
     lat_accel_fraction: float = param(
-        1.0, gt=0.0, le=1.5, help="the lateral acceleration at output +-1, share of the grip"
+        1.0,
+        gt=0.0,
+        le=1.5,
+        help="the lateral acceleration at output +-1, as a share of the linear single-track "
+        "model's cornering limit (that model overstates what saturating tyres give: at 1.25 "
+        "the env's car reaches 93-95 % of its grip, the shield's grip rule)",
     )
 
 

@@ -176,12 +176,24 @@ class TrainConfig(Config):
         "speed limit (1.0: it cannot ask for more than the limit)",
     )
 
+    action_lat_accel_fraction: float = param(
+        1.0,
+        gt=0.0,
+        le=1.5,
+        help="lat_accel_speed: the lateral acceleration at the actor's output +-1, as a share of "
+        "the cornering limit of the linear single-track model (1.25: what the shield's grip rule "
+        "allows, where the env's car, its tyres saturating, reaches 93-95 % of its grip)",
+    )
+
     @property
     def action_config(self) -> dict[str, Any]:
         """The action mode's gains, as recorded in policy.json (``action_config``)."""
         if self.action_mode == "direct":
             return {}
-        return {"speed_ratio_max": self.action_speed_ratio_max}
+        return {
+            "speed_ratio_max": self.action_speed_ratio_max,
+            "lat_accel_fraction": self.action_lat_accel_fraction,
+        }
 
     def check(self) -> None:
         from drl_safety.controllers.commands import ACTION_MODES
