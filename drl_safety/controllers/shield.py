@@ -606,7 +606,7 @@ class ShieldConfig(Config):
         "included; the command at once for the response time, then the recovery building up "
         "at the yaw lag) instead of the kinematic bicycle held for the response time plus the "
         "yaw lag; measured on the vehicle model: 32-40 % less excess over the real path at "
-        "every speed, the same worst miss (5 cm); off by default: the committed results were "
+        "every speed, about the same worst miss (5 cm); off by default: the committed results were "
         "made without it, and on it hardly changes the intervention rate (README)",
     )
     road_edge_margin_m: float = param(
@@ -1132,11 +1132,11 @@ def _lagged_lateral_extremes(
 
     Measured against the env's vehicle model (``tests/test_shield.py``): over 9 speeds of
     5-40 m/s and steady, turning and flipping states within the cornering limit, the real
-    footprint under the command for one step and the grip-capped recovery after it never
-    exceeds this prediction by more than the kinematic one's worst miss (5 cm; both are inside
-    the edge margin), while the prediction's excess over the real path is 40-45 % smaller at
-    every speed: the kinematic model's instant full-grip yaw and its 0.3 s hold made the
-    edge and lateral clamps act on commands the car can always recover from."""
+    footprint under the command for one step and the grip-capped recovery after it exceeds
+    this prediction by at most 5.4 cm (the kinematic prediction's worst miss: 4.9 cm; both
+    inside the edge margin), while the prediction's excess over the real path is 32-40 %
+    smaller at every speed (the kinematic model's instant full-grip yaw and its 0.3 s hold
+    clamp commands the car can recover from)."""
     v = ego.speed
     inv_v = 1.0 / v
     lock = limits.max_wheel_angle_rad
