@@ -398,11 +398,11 @@ def _vehicle_model_excursions(cfg: ShieldConfig) -> list[tuple[float, float]]:
 
 
 def test_lateral_predictions_cover_the_vehicle_model() -> None:
-    """Both lateral models (the kinematic default and ``lagged_lateral_model``) bound what the
-    env's car does within a few centimetres (both miss by up to 5 cm at most, inside the
-    0.3 m edge and 0.6 m vehicle margins), and the lagged one wastes less room."""
-    kin = _vehicle_model_excursions(ShieldConfig())
-    lag = _vehicle_model_excursions(ShieldConfig(lagged_lateral_model=True))
+    """Both lateral models (``lagged_lateral_model``, the default, and the kinematic one)
+    bound what the env's car does within a few centimetres (both miss by 5-6 cm at most,
+    inside the 0.3 m edge and 0.6 m vehicle margins), and the lagged one wastes less room."""
+    kin = _vehicle_model_excursions(ShieldConfig(lagged_lateral_model=False))
+    lag = _vehicle_model_excursions(ShieldConfig())
     for rows in (kin, lag):
         assert min(top - real for top, real in rows) >= -0.06
     excess_kin = sum(top - real for top, real in kin) / len(kin)
@@ -428,22 +428,31 @@ def kinematic_step(
     return y, psi
 
 
+@pytest.mark.parametrize("lagged", [True, False])
+@pytest.mark.parametrize("v0", [10.0, 20.0, 30.0])
 @pytest.mark.parametrize("steer", [-1.0, -0.3, 0.4])
-def test_the_road_edge_is_not_crossed(steer: float) -> None:
-    """A one-lane road; the inner controller steers constantly to one side."""
-    limits, cfg = EgoLimits(), ShieldConfig()
-    shield = Shield(ConstantController(steer, 0.0), cfg, limits, step_length_s=DT)
-    y, psi, v = 0.0, 0.0, 20.0
+def test_the_road_edge_is_not_crossed(steer: float, v0: float, lagged: bool) -> None:
+    """A one-lane road; the inner controller steers constantly to one side; the env's own car
+    model drives (tyres, yaw lag, understeer: the shield's prediction is a model of it, not the
+    car). Hovering at the clamp the real car eats into the 0.3 m margin (measured: down to
+    0.21 m at 20 m/s and 0.11-0.13 m at 30 m/s with either lateral model), but it never
+    reaches the edge."""
+    cfg = ShieldConfig(lagged_lateral_model=lagged)
+    shield = Shield(ConstantController(steer, 0.0), cfg, VehicleParams(), step_length_s=DT)
+    model = VehicleModel(VehicleParams())
+    st = model.reset(0.0, 0.0, 0.0, v0)
     half = 0.5 * W
     edge_gaps = []
     for _ in range(60):
-        obs = make_obs(v=v, offset=y, heading_error=-psi, lanes_left=0, lanes_right=0)
+        obs = make_obs(
+            v=st.vx, vy=st.vy, offset=st.y, heading_error=-st.psi, lanes_left=0, lanes_right=0
+        )
         out = shield.act(obs)
-        y, psi = kinematic_step(y, psi, v, float(out[0]), limits, DT)
-        ext = 0.5 * W_CAR * abs(math.cos(psi)) + 0.5 * L_CAR * abs(math.sin(psi))
-        edge_gaps.append(min(half - (y + ext), half + (y - ext)))
-    assert min(edge_gaps) > cfg.road_edge_margin_m - 0.05
-    assert min(edge_gaps) < cfg.road_edge_margin_m + 0.3  # it did go towards the edge
+        model.step(st, float(out[0]), 0.3 if v0 < 25.0 else 0.0, DT)
+        ext = 0.5 * W_CAR * abs(math.cos(st.psi)) + 0.5 * L_CAR * abs(math.sin(st.psi))
+        edge_gaps.append(min(half - (st.y + ext), half + (st.y - ext)))
+    assert min(edge_gaps) > 0.08  # never at the edge
+    assert min(edge_gaps) < cfg.road_edge_margin_m + 0.1  # it did go towards the edge
     assert shield.reasons["edge"] or any(g < 0.5 for g in edge_gaps)
 
 

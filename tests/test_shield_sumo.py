@@ -122,7 +122,7 @@ lane = 2
     assert record["off_road"] == 0
     assert trace["flags_2"].max() == 1.0  # the lateral rule acted
     beside = trace[trace["min_gap_m"] < 2.0]
-    assert len(beside) > 10  # the car really was alongside for a while
+    assert len(beside) >= 8  # the car really was alongside for a while (0.8 s or more)
     # While it is beside: the ego stays in its lane, its footprint inside the lane line.
     assert (beside["lane_index"] == 1).all()
     assert (beside["lane_offset_m"] + 0.5 * W_CAR < 1.6 + 0.1).all()

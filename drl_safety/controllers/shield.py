@@ -601,13 +601,12 @@ class ShieldConfig(Config):
         "is reversed; the kinematic prediction has none)",
     )
     lagged_lateral_model: bool = param(
-        False,
+        True,
         help="rules 2 and 3 predict the ego with the linear single-track model (understeer "
         "included; the command at once for the response time, then the recovery building up "
-        "at the yaw lag) instead of the kinematic bicycle held for the response time plus the "
-        "yaw lag; measured on the vehicle model: 32-40 % less excess over the real path at "
-        "every speed, about the same worst miss (5 cm); off by default: the committed results were "
-        "made without it, and on it hardly changes the intervention rate (README)",
+        "at the yaw lag); false: the kinematic bicycle held for the response time plus the yaw "
+        "lag (before 2026-12-22). Measured on the vehicle model: 32-40 % less excess over the "
+        "real path at every speed, about the same worst miss (5 cm; README)",
     )
     road_edge_margin_m: float = param(
         0.3, ge=0.0, unit="m", help="the footprint stays this far inside the road edge"
