@@ -7,7 +7,8 @@
 - ``lat_accel_speed`` (beyond the paper): output 0 is a **lateral acceleration** command,
   ``u0 * lat_accel_max`` (the cornering limit of :class:`~drl_safety.controllers.shield.
   EgoLimits`), turned into the wheel angle of the linear single-track model's steady state,
-  ``atan(L a / v^2) + K a`` (``K`` the understeer gradient; :func:`wheel_angle_for`); output 1
+  ``atan(L a / v^2) + K a`` (``K`` the understeer gradient;
+  :func:`~drl_safety.controllers.shield.wheel_angle_for`); output 1
   is a **target speed** ``(1 + u1) / 2 * speed_ratio_max`` times the lane's ``speedLimit``,
   held by a proportional law ``speed_gain_per_s * (v_target - v)`` converted to a throttle
   fraction of the full-throttle bound or to the brake command that gives at least that
@@ -24,14 +25,13 @@ set-points); the vehicle's response (lag, saturation, slip) is still the env's, 
 
 from __future__ import annotations
 
-import math
 from collections.abc import Mapping
 from dataclasses import dataclass
 
 import numpy as np
 
 from drl_safety.config import Config, param
-from drl_safety.controllers.shield import EgoLimits, ego_state
+from drl_safety.controllers.shield import EgoLimits, ego_state, wheel_angle_for
 from drl_safety.errors import ConfigError
 
 ACTION_MODES = ("direct", "lat_accel_speed")
@@ -49,15 +49,6 @@ def check_action_mode(mode: object, source: str = "action_mode") -> str:
             source, "action_mode", mode, f"unknown action mode; known: {ACTION_MODES}"
         )
     return mode
-
-
-def wheel_angle_for(v_mps: float, lat_accel_mps2: float, limits: EgoLimits) -> float:
-    """Steady-state front wheel angle [rad, signed] for lateral acceleration
-    ``lat_accel_mps2`` at ``v_mps`` (linear single-track: ``atan(L a / v^2) + K a``); the
-    inverse of :func:`drl_safety.controllers.shield.steady_lat_accel`."""
-    v2 = max(v_mps * v_mps, 1e-6)
-    a = lat_accel_mps2
-    return math.atan(limits.wheelbase_m * a / v2) + limits.understeer_gradient_rad_per_mps2 * a
 
 
 @dataclass(frozen=True)

@@ -1016,6 +1016,15 @@ def steady_lat_accel(v: float, wheel_angle_rad: float, limits: EgoLimits) -> flo
     return math.copysign(a, wheel_angle_rad)
 
 
+def wheel_angle_for(v_mps: float, lat_accel_mps2: float, limits: EgoLimits) -> float:
+    """Steady-state front wheel angle [rad, signed] for lateral acceleration
+    ``lat_accel_mps2`` at ``v_mps``: ``atan(L a / v^2) + K a`` (linear single-track model);
+    the inverse of :func:`steady_lat_accel`."""
+    v2 = max(v_mps * v_mps, 1e-6)
+    a = lat_accel_mps2
+    return math.atan(limits.wheelbase_m * a / v2) + limits.understeer_gradient_rad_per_mps2 * a
+
+
 def _yaw_rate(v: float, steering: float, limits: EgoLimits, lat_accel_cap: float) -> float:
     """Kinematic-bicycle yaw rate [rad/s] at steering command ``steering``, capped at
     ``lat_accel_cap / v``."""
@@ -2002,27 +2011,15 @@ class Shield:
 
     def _wheel_angle_for(self, speed: float, a_lat: float) -> float:
         """Steady-state wheel angle [rad] for lateral acceleration ``a_lat`` (signed) at
-        ``speed``: ``atan(L a / v^2) + K a`` (linear single-track model)."""
-        lim = self.limits
-        v2 = max(speed * speed, 1e-6)
-        return (
-            math.atan(lim.wheelbase_m * a_lat / v2) + lim.understeer_gradient_rad_per_mps2 * a_lat
-        )
+        ``speed`` (:func:`wheel_angle_for`)."""
+        return wheel_angle_for(speed, a_lat, self.limits)
 
     def _steady_lat_accel(self, speed: float, steer: float) -> float:
         """Steady-state lateral acceleration [m/s^2] of steering command ``steer`` at ``speed``
-        (the inverse of :meth:`_wheel_angle_for`, by bisection; signed)."""
-        delta = clip_unit(steer) * self.limits.max_wheel_angle_rad
-        if speed <= 0.1 or delta == 0.0:
-            return 0.0
-        lo, hi = 0.0, 1e4
-        target = abs(delta)
-        if self._wheel_angle_for(speed, hi) < target:
-            return math.copysign(hi, delta)
-        for _ in range(60):
-            mid = 0.5 * (lo + hi)
-            lo, hi = (mid, hi) if self._wheel_angle_for(speed, mid) < target else (lo, mid)
-        return math.copysign(0.5 * (lo + hi), delta)
+        (:func:`steady_lat_accel`, the inverse of :meth:`_wheel_angle_for`; signed)."""
+        return steady_lat_accel(
+            speed, clip_unit(steer) * self.limits.max_wheel_angle_rad, self.limits
+        )
 
     def _lat_accel_after(self, speed: float, steer: float, a_now: float) -> float:
         """Rule 8's model: the lateral acceleration one response time after commanding
@@ -2256,4 +2253,5 @@ __all__ = [
     "predicted_lateral_extremes",
     "road_edges",
     "steady_lat_accel",
+    "wheel_angle_for",
 ]
