@@ -601,12 +601,13 @@ class ShieldConfig(Config):
         "is reversed; the kinematic prediction has none)",
     )
     lagged_lateral_model: bool = param(
-        True,
+        False,
         help="rules 2 and 3 predict the ego with the linear single-track model (understeer "
         "included; the command at once for the response time, then the recovery building up "
-        "at the yaw lag); false: the kinematic bicycle held for the response time plus the yaw "
-        "lag (before 2026-12-22). Measured on the vehicle model: 32-40 % less excess over the "
-        "real path at every speed, about the same worst miss (5 cm; README)",
+        "at the yaw lag) instead of the kinematic bicycle held for the response time plus the "
+        "yaw lag. Measured on the vehicle model: 32-40 % less excess over the real path at "
+        "every speed, about the same worst miss (5 cm); fewer interventions, but in the "
+        "on-ramp's converging lanes it let the ego off the road (README), so it is off",
     )
     road_edge_margin_m: float = param(
         0.3, ge=0.0, unit="m", help="the footprint stays this far inside the road edge"
