@@ -43,3 +43,15 @@ def env_factory() -> Iterator:
     yield make
     for env in made:
         env.close()
+
+
+@pytest.fixture()
+def tiny_sumo_train_config(tmp_path: Path) -> Path:
+    """A --config for a few hundred training steps on the real SUMO env (small nets, short
+    episodes)."""
+    cfg = tmp_path / "c.toml"
+    cfg.write_text(
+        "[ddpg]\nactor_hidden = [32]\ncritic_hidden = [32, 32]\nlearning_starts = 50\n"
+        "batch_size = 16\nbuffer_size = 1000\n[env]\nmax_steps = 100\n"
+    )
+    return cfg

@@ -121,6 +121,7 @@ def test_a_policy_applies_its_recorded_mode(tmp_path: Path) -> None:
         DDPGPolicy.load(folder)
 
 
+@pytest.mark.sumo
 def test_lat_accel_speed_holds_a_target_speed_and_the_circle_in_sumo(env_factory) -> None:
     """Outputs chosen by hand (the circle's lateral acceleration v^2 kappa plus a lane-offset
     correction; a target of 90 % of the limit): the car settles at the target speed within
@@ -147,17 +148,16 @@ def test_lat_accel_speed_holds_a_target_speed_and_the_circle_in_sumo(env_factory
     assert max(offsets[-200:]) < 0.3
 
 
-def test_training_in_lat_accel_speed_mode_records_it_and_resume_keeps_it(tmp_path: Path) -> None:
+@pytest.mark.sumo
+def test_training_in_lat_accel_speed_mode_records_it_and_resume_keeps_it(
+    tmp_path: Path, tiny_sumo_train_config: Path
+) -> None:
     """``--action-mode lat_accel_speed`` on the real SUMO env: the exported policy says so and
     drives through the converter; a resume asking for another mode is refused by name."""
     pytest.importorskip("libsumo")
     from drl_safety.experiments.training import main
 
-    cfg = tmp_path / "c.toml"
-    cfg.write_text(
-        "[ddpg]\nactor_hidden = [32]\ncritic_hidden = [32, 32]\nlearning_starts = 50\n"
-        "batch_size = 16\nbuffer_size = 1000\n[env]\nmax_steps = 100\n"
-    )
+    cfg = tiny_sumo_train_config
     out = tmp_path / "run"
     args = ["--net", "straight_1lane", "--out", str(out), "--config", str(cfg), "--no-progress"]
     assert main([*args, "--steps", "150", "--action-mode", "lat_accel_speed"]) == 0

@@ -218,14 +218,10 @@ def test_sigint_saves_a_checkpoint_and_resume_finishes(tmp_path: Path, small_con
 
 
 @pytest.mark.sumo
-def test_sumo_env_smoke(tmp_path: Path) -> None:
+def test_sumo_env_smoke(tmp_path: Path, tiny_sumo_train_config: Path) -> None:
     """A few hundred steps on the real SUMO env (skipped where SUMO cannot start)."""
     pytest.importorskip("libsumo")
-    cfg = tmp_path / "c.toml"
-    cfg.write_text(
-        "[ddpg]\nactor_hidden = [32]\ncritic_hidden = [32, 32]\nlearning_starts = 50\n"
-        "batch_size = 16\nbuffer_size = 1000\n[env]\nmax_steps = 100\n"
-    )
+    cfg = tiny_sumo_train_config
     out = tmp_path / "run"
     assert (
         main(

@@ -167,7 +167,6 @@ class TrainConfig(Config):
         "paper's steering and throttle/brake) or lat_accel_speed (a lateral acceleration and a "
         "target speed relative to the limit)",
     )
-
     action_speed_ratio_max: float = param(
         1.1,
         gt=0.0,
@@ -175,7 +174,6 @@ class TrainConfig(Config):
         help="lat_accel_speed: the target speed at the actor's output +1, as a share of the "
         "speed limit (1.0: it cannot ask for more than the limit)",
     )
-
     action_lat_accel_fraction: float = param(
         1.0,
         gt=0.0,
