@@ -84,6 +84,25 @@ def test_reading_the_key() -> None:
         read_lane_choice({LANE_CHOICE_KEY: np.zeros(5, np.float32)})
 
 
+def test_the_key_seen_from_a_lane_beside_the_reference() -> None:
+    """Where the env's reference is the nearest lane that continues and the ego is still in
+    the one beside it, the shield reads the key from the lane it occupies (hand values)."""
+    # reference hm_1 of the highway's merge section: 2 lanes left, the ending hm_0 right
+    ref = LaneChoice(2, 1, True, True, False, False)
+    assert ref.seen_from(0) == ref
+    # from hm_0: 3 lanes left, none right; its own lane ends, the one to its left continues
+    assert ref.seen_from(-1) == LaneChoice(3, 0, True, False, False, False)
+    # a 4-lane edge whose two right lanes turn off, the ego in the rightmost (reference: the
+    # third from the right): lanes between the ego and the reference do not continue either
+    ref4 = LaneChoice(1, 2, True, True, False, False)
+    assert ref4.seen_from(-2) == LaneChoice(3, 0, False, False, False, False)
+    assert ref4.seen_from(-1) == LaneChoice(2, 1, True, False, False, False)
+    # mirrored: the left lane turns off, the ego in it; its right neighbour (the reference)
+    # and the one beyond (the reference's right neighbour) continue
+    ref3 = LaneChoice(1, 1, False, True, True, False)
+    assert ref3.seen_from(1) == LaneChoice(0, 2, False, False, True, False)
+
+
 def _changes_into_no_lane(trace: Any, lanes_on_edge: int) -> int:
     """Steps whose lane-change target lies beyond the edge's lanes (a trace row has the lane
     after its step, the command was chosen in the lane of the row before)."""

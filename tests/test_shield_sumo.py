@@ -37,13 +37,47 @@ def _run(
     return _run_inner(scenario, ConstantController(steer, accel), cfg)
 
 
+class _Hiding:
+    """Runs ``shield`` on observations without the keys ``hidden`` (a shield without those
+    sensors); the inner controller still gets them all."""
+
+    def __init__(self, shield: Shield, hidden: tuple[str, ...]) -> None:
+        self.shield, self.hidden, self.name = shield, hidden, shield.name
+
+    def reset(self, seed: int | None = None) -> None:
+        self.shield.reset(seed)
+
+    def act(self, obs: Any) -> Any:
+        self.shield.inner = _Fixed(self.shield.inner, obs)
+        try:
+            return self.shield.act({k: v for k, v in obs.items() if k not in self.hidden})
+        finally:
+            self.shield.inner = self.shield.inner.inner
+
+    @property
+    def last_commands(self) -> dict[str, Any]:
+        return self.shield.last_commands
+
+
+class _Fixed:
+    """``inner`` acting on ``obs`` whatever it is passed."""
+
+    def __init__(self, inner: Any, obs: Any) -> None:
+        self.inner, self.obs = inner, obs
+
+    def act(self, obs: Any) -> Any:
+        del obs
+        return self.inner.act(self.obs)
+
+
 def _run_inner(
-    scenario: Scenario, inner: Any, cfg: ShieldConfig
+    scenario: Scenario, inner: Any, cfg: ShieldConfig, hidden: tuple[str, ...] = ()
 ) -> tuple[dict[str, Any], pd.DataFrame, Shield]:
     shield = Shield(inner, cfg, VehicleParams(), step_length_s=scenario.step_length_s)
-    env = make_env_for(scenario, shield)
+    controller: Any = _Hiding(shield, hidden) if hidden else shield
+    env = make_env_for(scenario, controller)
     try:
-        record, trace = run_episode(env, shield, seed=0, trace=True)
+        record, trace = run_episode(env, controller, seed=0, trace=True)
     finally:
         env.close()
     assert trace is not None
@@ -306,3 +340,86 @@ at_s = 1.0
     else:
         assert record["collision"] == 1, record
         assert record["ego_at_fault"] == 0, record
+
+
+@pytest.mark.parametrize("lane_rules", [False, True])
+def test_a_lane_that_runs_out_is_not_drifted_into(tmp_path: Path, lane_rules: bool) -> None:
+    """The highway's merge section ``hm``: its lane 0 (the on-ramp's acceleration lane) runs
+    out at the next junction. From lane 1 (which continues) the inner controller drifts right
+    all the time. Rule 2b keeps it out of the ending lane and it passes the junction on the
+    road; without the ``laneChoice`` key (the rangefinders alone: a lane like any other) it
+    drifts into the ending lane, and with the lane-end rule off as well it drives off the
+    road where that lane stops."""
+    sc = _scenario(
+        tmp_path,
+        f"""net = "highway"
+ego_route = ["hm", "h3", "h4"]
+duration_s = 14.0
+[ego]
+lane = 1
+speed_mps = {V0}
+start_pos_m = 20.0
+""",
+        f"ending_lane_drift_{lane_rules}",
+    )
+    cfg = ShieldConfig(lane_changes=False)
+    inner = ConstantController(-0.02, 0.2)
+    if lane_rules:
+        record, trace, _ = _run_inner(sc, inner, cfg)
+        on_hm = trace[trace["edge_id"] == "hm"]
+        assert record["off_road"] == 0, record
+        assert record["termination"] == "time_limit", record
+        assert (trace["edge_id"] == "h3").any()  # it got past the junction
+        assert trace["flags_2"].max() == 1.0  # the lane line held it
+        # its footprint never went more than the margin over the line to the ending lane
+        lane1 = on_hm[on_hm["lane_index"] == 1]
+        assert len(lane1) == len(on_hm)
+        assert (lane1["lane_offset_m"] - 0.5 * W_CAR > -1.6 - 0.15).all()
+    else:
+        record, trace, _ = _run_inner(sc, inner, cfg, hidden=("laneChoice", "turnAhead"))
+        assert record["off_road"] == 1, record
+
+
+@pytest.mark.parametrize("lane_end", [False, True])
+def test_a_car_in_a_lane_that_runs_out_drops_back_and_merges_behind(
+    tmp_path: Path, lane_end: bool
+) -> None:
+    """The ego starts in the acceleration lane (``hm`` lane 0, which runs out 229 m on) at
+    20 m/s with a car alongside in lane 1 at the same speed (SUMO's car-following, no lane
+    changes); the inner controller holds its lane and a little throttle and never moves over.
+    The shield's strategic change cannot start while the car is beside; rule 10 (the lane's
+    end as a standing obstacle) makes the ego drop back, the change starts once the gap opens,
+    and the ego ends on ``h3`` behind the car, on the road and untouched. Without rule 10
+    (no ``turnAhead`` key) it reaches the lane's end beside the car and leaves the road."""
+    sc = _scenario(
+        tmp_path,
+        f"""net = "highway"
+ego_route = ["hm", "h3", "h4"]
+duration_s = 16.0
+[ego]
+lane = 0
+speed_mps = {V0}
+start_pos_m = 20.0
+[[events]]
+type = "slow_vehicle"
+ahead_m = -2.0
+speed_mps = {V0}
+lane = 1
+""",
+        f"ending_lane_boxed_{lane_end}",
+    )
+    cfg = ShieldConfig(keep_right=False)
+    hidden = () if lane_end else ("turnAhead",)
+    record, trace, _ = _run_inner(sc, ConstantController(0.0, 0.2), cfg, hidden)
+    if lane_end:
+        assert record["collision"] == 0, record
+        assert record["off_road"] == 0, record
+        assert record["termination"] == "time_limit", record
+        assert (trace["edge_id"] == "h3").any()
+        # it dropped back: braked (the longitudinal rule) and slowed below the car's speed
+        assert trace["flags_1"].max() == 1.0
+        assert trace["speed_mps"].min() < V0 - 2.0
+        # and merged: a shield lane change to the left happened
+        assert (trace["target_lane"] == 1.0).any()
+    else:
+        assert record["off_road"] == 1 or record["collision"] == 1, record

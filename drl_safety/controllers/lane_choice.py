@@ -34,6 +34,31 @@ class LaneChoice:
             return self.here_continues
         return self.left_continues if side > 0 else self.right_continues
 
+    def seen_from(self, k: int) -> LaneChoice:
+        """The same lanes seen from the lane ``k`` places to the left (+) or right (-) of the
+        reference lane: where the ego occupies a lane beside its reference (the env hands the
+        reference over to a lane that continues before a lane that does not ends).
+
+        A lane two or more places from the reference is known only by its count; on the side
+        of ``k`` it does not continue (the reference is the nearest lane that does), on the far
+        side it is taken to continue like the reference's neighbour there."""
+
+        def cont(j: int) -> bool:
+            if abs(j) <= 1:
+                return self.continues(j)
+            if k != 0 and (j > 0) == (k > 0):
+                return False
+            return self.continues(1 if j > 0 else -1)
+
+        return LaneChoice(
+            lanes_left=max(self.lanes_left - k, 0),
+            lanes_right=max(self.lanes_right + k, 0),
+            left_continues=cont(k + 1),
+            here_continues=cont(k),
+            right_continues=cont(k - 1),
+            in_junction=self.in_junction,
+        )
+
 
 def read_lane_choice(obs: Mapping[str, np.ndarray]) -> LaneChoice | None:
     """The ``laneChoice`` key of ``obs`` (None where the observation has none).

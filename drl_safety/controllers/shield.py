@@ -198,6 +198,7 @@ friction; :meth:`EgoLimits.from_vehicle`). Each field's help names its source.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
@@ -768,6 +769,21 @@ class ShieldConfig(Config):
     )
     signal_margin_m: float = param(
         1.0, ge=0.0, unit="m", help="rule 6: the front bumper stops this far before a stop line"
+    )
+    lane_end_room_m: float = param(
+        10.0,
+        ge=0.0,
+        unit="m",
+        help="rule 10: in a lane that does not continue, the front bumper stops this far before "
+        "the lane's end until a change out of it is under way (room to move over from a stop)",
+    )
+    lane_end_lat_speed_mps: float = param(
+        2.0,
+        gt=0.0,
+        le=5.0,
+        unit="m/s",
+        help="rule 10: a change out of a lane that does not continue crosses fast enough to "
+        "leave it before its end, at most this fast sideways",
     )
     lane_changes: bool = param(True, help="let MOBIL start lane changes (false: never)")
     politeness: float = param(
@@ -1413,18 +1429,14 @@ class Shield:
         """The inner command where safe, else the nearest safe one (module docstring)."""
         inner_cmd = np.asarray(self.inner.act(obs), dtype=np.float32).reshape(2)
         steer_in, accel_in = float(inner_cmd[0]), float(inner_cmd[1])
-        ego = ego_state(obs)
-        others = parse_neighbours(
-            obs, self.cfg.b_max_other_fallback_mps2, self.cfg.b_max_other_min_mps2
-        )
+        ego, others, self._lanes = self.occupied_frame(obs)
         edges = road_edges(obs, self.track_angles_deg, ego)
         reasons = dict.fromkeys(FLAG_NAMES[1:], False)
-        self._lanes = read_lane_choice(obs)
 
         self._update_lane_change(ego, others, edges)
         steer = steer_in
         if self._changing:
-            steer = self.lane_change_steering(ego)
+            steer = self.lane_change_steering(ego, self._lane_end_lat_speed(obs, ego))
             reasons["lane_change"] = True
         turn_steer = self._turn_steering(obs, ego)
         if turn_steer is not None:
@@ -1489,6 +1501,10 @@ class Shield:
         if signal_bound is not None and accel > signal_bound:
             accel = signal_bound
             reasons["signal"] = True
+        end_bound = self._lane_end_bound(obs, ego)
+        if end_bound is not None and accel > end_bound:
+            accel = end_bound
+            reasons["longitudinal"] = True
         escaping = self._changing and evade is not None and self._target_rel == -evade[1]
         if evade is not None and not (escaping and evade[2] > self.cfg.evade_brake_within_s):
             evade_bound = self._evade_accel(ego, evade[0], evade[2])
@@ -1516,6 +1532,88 @@ class Shield:
         self._prev_offset = ego.offset
         self._a_lat_model = self._lat_accel_after(ego.speed, float(out[0]), self._a_lat_model)
         return out
+
+    def occupied_frame(
+        self, obs: Mapping[str, np.ndarray]
+    ) -> tuple[EgoState, list[Other], LaneChoice | None]:
+        """The ego, its neighbours and the ``laneChoice`` key in the frame of the lane the ego
+        occupies (the one its centre is in).
+
+        The env measures ``laneOffset``, the neighbours' ``d`` and ``laneChoice`` against the
+        ego's reference lane, which is the occupied one except within 100 m of the end of a
+        lane that does not continue along the route: there the reference is already the
+        nearest lane that does (:mod:`drl_safety.env.route`), so that a lane tracker moves over
+        in time. The shield's rules are about the lanes the car is in: seen from the reference
+        lane, an ego still in the ending lane would be beyond its own lane's line, and the
+        lane-line rule would push it across into whatever is alongside. Shifted by whole
+        lanes, the ending lane is the ego's own (``hereContinues`` 0) and the lane it must
+        reach is its neighbour; nothing changes where the two lanes are the same."""
+        ego = ego_state(obs)
+        others = parse_neighbours(
+            obs, self.cfg.b_max_other_fallback_mps2, self.cfg.b_max_other_min_mps2
+        )
+        lanes = read_lane_choice(obs)
+        k = round(ego.offset / ego.lane_width)
+        if k == 0:
+            return ego, others, lanes
+        shift = k * ego.lane_width
+        ego = dataclasses.replace(ego, offset=ego.offset - shift)
+        others = [dataclasses.replace(o, d=o.d - shift) for o in others]
+        return ego, others, None if lanes is None else lanes.seen_from(k)
+
+    def _lane_end_bound(self, obs: Mapping[str, np.ndarray], ego: EgoState) -> float | None:
+        """Rule 10: in a lane that does not continue along the route (``laneChoice``), the
+        acceleration command bound that stops the front bumper ``stop_margin_m`` before the
+        lane's end (``turnAhead``'s distance), braking at the comfortable b_min (harder, up to
+        full brake, only where it must), as behind a standing car there: an on-ramp's
+        acceleration lane runs out, and a car that cannot move over yet drops back and waits,
+        as SUMO's drivers do. None elsewhere, or where full throttle stays safe."""
+        dist = self._lane_end_distance(obs)
+        if dist is None:
+            return None
+        room = 0.0 if self._leaving_ending_lane() else self.cfg.lane_end_room_m
+        stop_m = dist - 0.5 * self.limits.length_m - self.cfg.stop_margin_m - room
+        a_cap = self._a_cap(ego)
+        b = self.b_min_ego
+        a = rss.acceleration_bound(max(stop_m, 0.0), ego.v_long, 0.0, self.rho_s, a_cap, b, b)
+        return None if a >= a_cap else self.command_for_accel(a, ego)
+
+    def _lane_end_distance(self, obs: Mapping[str, np.ndarray]) -> float | None:
+        """Distance [m] from the ego's centre to the end of the lane it occupies where that
+        lane does not continue along the route (``laneChoice``, ``turnAhead``); None where it
+        continues, or the keys are missing, or the end is out of range."""
+        lanes = self._lanes
+        raw = obs.get(TURN_AHEAD_KEY)
+        if lanes is None or lanes.in_junction or lanes.here_continues or raw is None:
+            return None
+        dist = float(np.asarray(raw, dtype=float).ravel()[0])
+        return dist if math.isfinite(dist) and dist < TURN_RANGE_M else None
+
+    def _leaving_ending_lane(self) -> bool:
+        """A shield lane change out of a lane that does not continue, into one that does, is
+        under way (not aborted)."""
+        lanes = self._lanes
+        return (
+            self._changing
+            and self._target_rel != 0
+            and lanes is not None
+            and not lanes.here_continues
+            and lanes.continues(self._target_rel)
+        )
+
+    def _lane_end_lat_speed(self, obs: Mapping[str, np.ndarray], ego: EgoState) -> float | None:
+        """Rule 10: the lateral speed [m/s] of a change out of a lane that does not continue
+        that takes the footprint out of it before its end (at least the normal
+        ``lane_change_lat_speed_mps``, at most ``lane_end_lat_speed_mps``); None (the normal
+        speed) for any other change."""
+        dist = self._lane_end_distance(obs) if self._leaving_ending_lane() else None
+        if dist is None:
+            return None
+        side = 1.0 if self._target_rel > 0 else -1.0
+        across = 0.5 * (ego.lane_width + self.limits.width_m) - side * ego.offset
+        t_end = max(dist - 0.5 * self.limits.length_m, 0.0) / max(ego.v_long, 1.0)
+        need = across / max(t_end, 1e-3)
+        return min(max(need, self.cfg.lane_change_lat_speed_mps), self.cfg.lane_end_lat_speed_mps)
 
     # -- lateral and edge clamps --------------------------------------------------------
 
@@ -2058,6 +2156,8 @@ class Shield:
         (``laneChoice``: the opposite carriageway, a bus lane): that line is not crossed."""
         if not self.lane_exists(ego, edges, side):
             return not self._phantom_lane(ego, edges, side)
+        if self._lanes is not None and not self._lanes.continues(side):
+            return False
         if not self.lane_safe(ego, others, side):
             return False
         return self._mobil(ego, others, side).incentive >= -self.cfg.a_threshold_mps2
@@ -2204,12 +2304,12 @@ class Shield:
                     # Settled in the target lane: the inner controller drives again (the
                     # lane-line rule keeps it from going back while the old lane is not
                     # acceptable).
-                    self.reset_state()
+                    self._end_lane_change()
                 return
             if self._target_rel != 0 and not self.lane_safe(ego, others, self._target_rel):
                 self._target_rel = 0  # abort: back to the old lane's centre
             if self._target_rel == 0 and (abs(ego.offset) < self.cfg.lane_change_done_m or inside):
-                self.reset_state()  # abort done: the footprint is back inside the old lane
+                self._end_lane_change()  # abort done: the footprint is back inside the old lane
             return
         if not self.cfg.lane_changes:
             return

@@ -19,10 +19,11 @@ The values depend only on the lane, so they are computed once per lane and cache
 returns a copy (an env returns fresh observation data every step).
 
 The ``turnAhead`` key (:class:`TurnAhead`): the distance along the reference lane to its end
-(the route's next junction; 0 on an internal lane) and the radius of the junction path from
-that lane to the route's next edge: the heading change from the path's first to its last
-segment over the length between those segments' midpoints (an internal lane: its own shape);
-where the lane has no connection to the next edge, the
+(the route's next junction, whether or not the path through it turns; 0 on an internal lane:
+the shield's lane-end rule stops before the end of a lane that does not continue) and the
+radius of the junction path from that lane to the route's next edge: the heading change from
+the path's first to its last segment over the length between those segments' midpoints (an
+internal lane: its own shape); where the lane has no connection to the next edge, the
 tightest of the edge's paths. Capped at :data:`~drl_safety.env.sensors.TURN_RANGE_M`; both
 capped on the last edge of an open route. The radius is cached per lane; the distance costs a
 subtraction a step.
@@ -119,10 +120,10 @@ class TurnAhead:
         if radius is None:
             radius = self._radius[lp.lane] = self._compute(lp.lane)
         info = self.road.lanes[lp.lane]
-        if radius >= TURN_RANGE_M:
-            return np.array([TURN_RANGE_M, TURN_RANGE_M], np.float32)
+        if not info.internal and info.edge_id not in self._next:
+            return np.array([TURN_RANGE_M, TURN_RANGE_M], np.float32)  # the route ends here
         dist = 0.0 if info.internal else min(TURN_RANGE_M, max(0.0, info.length - lp.s))
-        return np.array([dist, radius], np.float32)
+        return np.array([dist, min(radius, TURN_RANGE_M)], np.float32)
 
     def _compute(self, lane: int) -> float:
         info = self.road.lanes[lane]

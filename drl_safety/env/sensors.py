@@ -88,8 +88,9 @@ LANE_CHOICE_FIELDS = (
 
 #: The route's next turn (README "Lanes available", drl_safety.env.lanes): the distance [m]
 #: along the reference lane to the route's next junction path (0 inside a junction) and that
-#: path's radius [m] (its length over its heading change), both capped at TURN_RANGE_M (no
-#: turn: both TURN_RANGE_M). Not part of the paper's DDPG inputs.
+#: path's radius [m] (its length over its heading change), both capped at TURN_RANGE_M (a
+#: straight path: radius TURN_RANGE_M; the route's last edge: both). Not part of the paper's
+#: DDPG inputs.
 TURN_AHEAD_KEY = "turnAhead"
 TURN_RANGE_M = SENSOR_RANGE_M
 
