@@ -398,7 +398,7 @@ def _vehicle_model_excursions(cfg: ShieldConfig) -> list[tuple[float, float]]:
 
 
 def test_lateral_predictions_cover_the_vehicle_model() -> None:
-    """Both lateral models (the kinematic default and ``lagged_lateral_model``)
+    """Both lateral models (the kinematic one and ``lagged_lateral_model``, the default)
     bound what the env's car does within a few centimetres (both miss by 5-6 cm at most,
     inside the 0.3 m edge and 0.6 m vehicle margins), and the lagged one wastes less room."""
     kin = _vehicle_model_excursions(ShieldConfig(lagged_lateral_model=False))

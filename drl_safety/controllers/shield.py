@@ -32,15 +32,19 @@ action for exactly one step, with no delay and no brake lag (``world/vehicle.py`
    beside the ego that is longitudinally not safe (footprints overlapping along the lane, or
    inside either car's longitudinal safe distance) bounds the ego's lateral motion at its near
    side less the margin ``mu`` (0.6 m, SUMO's minGapLat) and its own worst-case lateral travel
-   towards the ego. A steering command is allowed if, held for the response time plus the
-   ego's yaw lag (``yaw_lag_s`` = 0.2 s, measured on the single-track model: the kinematic
-   prediction below has none), it leaves a recovery (full lock away, yaw rate capped at
-   ``recovery_lat_accel_fraction`` = half the cornering limit, until the course is parallel
-   to the road) whose predicted footprint stays inside that bound. Steering away is free;
-   where no command keeps the bound (already inside it), the one that intrudes least.
+   towards the ego. A steering command is allowed if, held for the response time, it leaves
+   a recovery (full lock away, yaw rate capped at ``recovery_lat_accel_fraction`` = half the
+   cornering limit, until the course is parallel to the road) whose predicted footprint stays
+   inside that bound. The prediction (``lagged_lateral_model``, the default) is the linear
+   single-track model's: each command's steady-state lateral acceleration with understeer,
+   the recovery building up at the ego's yaw lag (``yaw_lag_s`` = 0.2 s, measured on the
+   single-track model); with the option off, a kinematic bicycle (instant yaw) holding the
+   command for the response time plus the yaw lag, which overstates the excursion by a third
+   more. Steering away is free; where no command keeps the bound (already inside it), the one
+   that intrudes least.
    **2b. Lane lines**: the inner controller may cross into the next lane only where that lane
-   is *acceptable*: RSS holds there for the new leader and follower (:meth:`Shield.lane_safe`)
-   and MOBIL's incentive is at least ``-a_threshold`` (nobody is worse off by more than the
+   is *acceptable*: it continues along the route (with the ``laneChoice`` key; rule 10), RSS
+   holds there for the new leader and follower (:meth:`Shield.lane_safe`) and MOBIL's incentive is at least ``-a_threshold`` (nobody is worse off by more than the
    changing threshold: on an empty road it is 0). Elsewhere the line is a bound like a
    vehicle's, ``lane_line_margin_m`` (0.1 m) inside it. So the learner changes lanes freely on
    a free road, and after an overtake it does not steer back in front of or behind the car it
@@ -150,9 +154,27 @@ action for exactly one step, with no delay and no brake lag (``world/vehicle.py`
    cars have no lateral speed, so the rule acts only where lanes merge or bend (2.7 % of the
    steps of ``on_ramp_merge`` seed 0, none on ``highway_dense``).
 
+10. **Lanes that run out** (``laneChoice`` and ``turnAhead``; :meth:`Shield.occupied_frame`,
+    :meth:`Shield._lane_end_bound`): the rules work in the frame of the lane the ego occupies
+    (the env's reference lane, which ``laneOffset`` is measured against, already moves to
+    the nearest lane that continues 100 m before a lane that does not ends; seen from there
+    an ego still in the ending lane is beyond its own lane's line, and rule 2b pushed it
+    across into the car alongside). Rule 2b does not let the inner controller drift into a
+    lane that does not continue. In one that does not (an on-ramp's acceleration lane, a turn
+    lane off the route), the lane's end is a standing obstacle ``lane_end_room_m`` (10 m: room
+    to move over from a stop) beyond the front bumper's stop point, braked for at the
+    comfortable ``b_min``: a car that cannot move over yet drops back behind the car alongside
+    and, failing a gap, waits, as SUMO's drivers do. Once the strategic change out of it is
+    under way the room is 0 and the change crosses fast enough to leave the lane before its
+    end (at most ``lane_end_lat_speed_mps``, 2 m/s). Found on the on-ramps
+    (``on_ramp_merge`` seed 9, ``stress_ramp_merge_heavy``): the blend's APF pushed the ego
+    into the acceleration lane, which ends at the junction; the ego left the road there or,
+    boxed between the lane line rule and the edge, side-swiped the car alongside. Flag
+    ``longitudinal``.
+
 The intervention flags (``last_commands["flags"]``, :data:`FLAG_NAMES`) name the rule:
 ``longitudinal`` (1), ``lateral`` (2, 2b), ``edge`` (3), ``lane_change`` (5), ``speed`` (4),
-``signal`` (6), ``turn`` (3b), ``grip`` (8), ``evade`` (9); rule 7 counts as
+``signal`` (6), ``turn`` (3b), ``grip`` (8), ``evade`` (9); rules 7 and 10 count as
 ``longitudinal``.
 
 Observation
@@ -602,13 +624,14 @@ class ShieldConfig(Config):
         "is reversed; the kinematic prediction has none)",
     )
     lagged_lateral_model: bool = param(
-        False,
+        True,
         help="rules 2 and 3 predict the ego with the linear single-track model (understeer "
         "included; the command at once for the response time, then the recovery building up "
         "at the yaw lag) instead of the kinematic bicycle held for the response time plus the "
         "yaw lag. Measured on the vehicle model: 32-40 % less excess over the real path at "
-        "every speed, about the same worst miss (5 cm); fewer interventions, but in the "
-        "on-ramp's converging lanes it let the ego off the road (README), so it is off",
+        "every speed, about the same worst miss (5 cm); about half the lateral and edge "
+        "interventions. false: the kinematic prediction (off by default until rule 10: where "
+        "the on-ramp's lane runs out it let the ego off the road, README)",
     )
     road_edge_margin_m: float = param(
         0.3, ge=0.0, unit="m", help="the footprint stays this far inside the road edge"
@@ -1376,7 +1399,7 @@ class Shield:
             self.cfg.recovery_lat_accel_fraction * self.limits.lateral_accel_max_mps2
         )
         # The lateral and edge predictions: the command held for the response time plus the
-        # yaw lag, kinematic (default), or for the response time with the lag in the recovery.
+        # yaw lag, kinematic, or for the response time with the lag in the recovery (default).
         self._hold_kw: dict[str, float] = (
             {"hold_s": self.rho_s, "lag_s": self.cfg.yaw_lag_s}
             if self.cfg.lagged_lateral_model
@@ -2149,7 +2172,7 @@ class Shield:
         self, ego: EgoState, others: Sequence[Other], edges: RoadEdges, side: int
     ) -> bool:
         """Whether the ego may move into the lane on ``side`` (+1 left, -1 right) of its own:
-        RSS holds there (:meth:`lane_safe`) and MOBIL's incentive is at least
+        it continues along the route (``laneChoice``), RSS holds there (:meth:`lane_safe`) and MOBIL's incentive is at least
         ``-a_threshold`` (the move makes nobody's situation worse by more than the changing
         threshold; on an empty road it is 0). No lane there: the road edge rule applies, except
         where the rangefinders see road beyond the line that is no lane of the ego's
