@@ -239,6 +239,23 @@ def test_sumo_driver_mode_follows_sumo(env_factory) -> None:
     assert abs(info["lane_offset_m"]) < 0.3
 
 
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_sumo_driver_cruises_at_the_limit_whatever_the_seed(env_factory, seed: int) -> None:
+    """SUMO's driver of the ego has speed factor 1 (DEFAULT_VEHTYPE's own is drawn per car
+    around 1 with deviation 0.1): on the empty 25 m/s straight it settles at the limit."""
+    env = env_factory("straight_3lane", ego_speed=20.0, ego_lane=1, ego_driver="sumo")
+    env.reset(seed=seed)
+    speeds = []
+    for _ in range(150):
+        _, _, term, trunc, info = env.step(np.zeros(2, np.float32))
+        speeds.append(info["speed_mps"])
+        if term or trunc:
+            break
+    # never above the limit, and within SUMO's dawdling (Krauss sigma) of it once settled
+    assert max(speeds) <= 25.0 + 1e-3
+    assert np.mean(speeds[-50:]) > 24.5
+
+
 def test_async_vector_env_one_sumo_per_process() -> None:
     envs = gym.vector.AsyncVectorEnv(
         [lambda: gym.make(drl_safety.ENV_ID, net_file="train_circuit", ego_speed=10.0)] * 2

@@ -44,8 +44,9 @@ action for exactly one step, with no delay and no brake lag (``world/vehicle.py`
    that intrudes least.
    **2b. Lane lines**: the inner controller may cross into the next lane only where that lane
    is *acceptable*: it continues along the route (with the ``laneChoice`` key; rule 10), RSS
-   holds there for the new leader and follower (:meth:`Shield.lane_safe`) and MOBIL's incentive is at least ``-a_threshold`` (nobody is worse off by more than the
-   changing threshold: on an empty road it is 0). Elsewhere the line is a bound like a
+   holds there for the new leader and follower (:meth:`Shield.lane_safe`) and MOBIL's
+   incentive is at least ``-a_threshold`` (nobody is worse off by more than the changing
+   threshold: on an empty road it is 0). Elsewhere the line is a bound like a
    vehicle's, ``lane_line_margin_m`` (0.1 m) inside it. So the learner changes lanes freely on
    a free road, and after an overtake it does not steer back in front of or behind the car it
    passed until that is safe and no worse.
@@ -2172,11 +2173,12 @@ class Shield:
         self, ego: EgoState, others: Sequence[Other], edges: RoadEdges, side: int
     ) -> bool:
         """Whether the ego may move into the lane on ``side`` (+1 left, -1 right) of its own:
-        it continues along the route (``laneChoice``), RSS holds there (:meth:`lane_safe`) and MOBIL's incentive is at least
-        ``-a_threshold`` (the move makes nobody's situation worse by more than the changing
-        threshold; on an empty road it is 0). No lane there: the road edge rule applies, except
-        where the rangefinders see road beyond the line that is no lane of the ego's
-        (``laneChoice``: the opposite carriageway, a bus lane): that line is not crossed."""
+        it continues along the route (``laneChoice``), RSS holds there (:meth:`lane_safe`) and
+        MOBIL's incentive is at least ``-a_threshold`` (the move makes nobody's situation worse
+        by more than the changing threshold; on an empty road it is 0). No lane there: the road
+        edge rule applies, except where the rangefinders see road beyond the line that is no
+        lane of the ego's (``laneChoice``: the opposite carriageway, a bus lane): that line is
+        not crossed."""
         if not self.lane_exists(ego, edges, side):
             return not self._phantom_lane(ego, edges, side)
         if self._lanes is not None and not self._lanes.continues(side):

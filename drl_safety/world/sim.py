@@ -254,6 +254,11 @@ class Sim:
         libsumo.vehicletype.setLength(EGO_TYPE, length)
         libsumo.vehicletype.setWidth(EGO_TYPE, width)
         libsumo.vehicletype.setColor(EGO_TYPE, (30, 90, 255, 255))
+        # SUMO draws each car's speed factor from its vType (DEFAULT_VEHTYPE: mean 1, dev 0.1),
+        # so a SUMO-driven ego would cruise at 0.8-1.2 of the limit by chance; it drives at the
+        # limit, as the learned driver is asked to (README, "SUMO's driver").
+        libsumo.vehicletype.setSpeedFactor(EGO_TYPE, 1.0)
+        libsumo.vehicletype.setSpeedDeviation(EGO_TYPE, 0.0)
         try:
             libsumo.vehicle.add(
                 EGO_ID,
