@@ -342,26 +342,31 @@ at_s = 1.0
         assert record["ego_at_fault"] == 0, record
 
 
+def _merge_section(
+    tmp_path: Path, lane: int, duration_s: float, events: str, name: str
+) -> Scenario:
+    """The ego at 20 m/s on lane ``lane`` of the highway's merge section ``hm``, 20 m in, on
+    to ``h3`` and ``h4``; ``events``: TOML tables appended."""
+    body = f"""net = "highway"
+ego_route = ["hm", "h3", "h4"]
+duration_s = {duration_s}
+[ego]
+lane = {lane}
+speed_mps = {V0}
+start_pos_m = 20.0
+"""
+    return _scenario(tmp_path, body + events, name)
+
+
 @pytest.mark.parametrize("lane_rules", [False, True])
 def test_a_lane_that_runs_out_is_not_drifted_into(tmp_path: Path, lane_rules: bool) -> None:
     """The highway's merge section ``hm``: its lane 0 (the on-ramp's acceleration lane) runs
     out at the next junction. From lane 1 (which continues) the inner controller drifts right
     all the time. Rule 2b keeps it out of the ending lane and it passes the junction on the
-    road; without the ``laneChoice`` key (the rangefinders alone: a lane like any other) it
-    drifts into the ending lane, and with the lane-end rule off as well it drives off the
-    road where that lane stops."""
-    sc = _scenario(
-        tmp_path,
-        f"""net = "highway"
-ego_route = ["hm", "h3", "h4"]
-duration_s = 14.0
-[ego]
-lane = 1
-speed_mps = {V0}
-start_pos_m = 20.0
-""",
-        f"ending_lane_drift_{lane_rules}",
-    )
+    road; without the ``laneChoice`` and ``turnAhead`` keys (the rangefinders alone: a lane
+    like any other) it drifts into the ending lane and leaves the road where that lane
+    stops."""
+    sc = _merge_section(tmp_path, 1, 14.0, "", f"ending_lane_drift_{lane_rules}")
     cfg = ShieldConfig(lane_changes=False)
     inner = ConstantController(-0.02, 0.2)
     if lane_rules:
@@ -391,23 +396,13 @@ def test_a_car_in_a_lane_that_runs_out_drops_back_and_merges_behind(
     end as a standing obstacle) makes the ego drop back, the change starts once the gap opens,
     and the ego ends on ``h3`` behind the car, on the road and untouched. Without rule 10
     (no ``turnAhead`` key) it reaches the lane's end beside the car and leaves the road."""
-    sc = _scenario(
-        tmp_path,
-        f"""net = "highway"
-ego_route = ["hm", "h3", "h4"]
-duration_s = 16.0
-[ego]
-lane = 0
-speed_mps = {V0}
-start_pos_m = 20.0
-[[events]]
+    beside = f"""[[events]]
 type = "slow_vehicle"
 ahead_m = -2.0
 speed_mps = {V0}
 lane = 1
-""",
-        f"ending_lane_boxed_{lane_end}",
-    )
+"""
+    sc = _merge_section(tmp_path, 0, 16.0, beside, f"ending_lane_boxed_{lane_end}")
     cfg = ShieldConfig(keep_right=False)
     hidden = () if lane_end else ("turnAhead",)
     record, trace, _ = _run_inner(sc, ConstantController(0.0, 0.2), cfg, hidden)
