@@ -1587,9 +1587,10 @@ class Shield:
 
     def _lane_end_bound(self, obs: Mapping[str, np.ndarray], ego: EgoState) -> float | None:
         """Rule 10: in a lane that does not continue along the route (``laneChoice``), the
-        acceleration command bound that stops the front bumper ``stop_margin_m`` before the
-        lane's end (``turnAhead``'s distance), braking at the comfortable b_min (harder, up to
-        full brake, only where it must), as behind a standing car there: an on-ramp's
+        acceleration command bound that stops the front bumper ``stop_margin_m`` plus
+        ``lane_end_room_m`` (0 once a change out of the lane is under way) before the lane's end
+        (``turnAhead``'s distance), braking at the comfortable b_min (harder, up to full brake,
+        only where it must), as behind a standing car there: an on-ramp's
         acceleration lane runs out, and a car that cannot move over yet drops back and waits,
         as SUMO's drivers do. None elsewhere, or where full throttle stays safe."""
         dist = self._lane_end_distance(obs)
