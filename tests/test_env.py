@@ -239,11 +239,14 @@ def test_sumo_driver_mode_follows_sumo(env_factory) -> None:
     assert abs(info["lane_offset_m"]) < 0.3
 
 
-@pytest.mark.parametrize("seed", [0, 1, 2])
-def test_sumo_driver_cruises_at_the_limit_whatever_the_seed(env_factory, seed: int) -> None:
+@pytest.mark.parametrize(("seed", "start"), [(0, 20.0), (1, 20.0), (2, 20.0), (0, 30.0)])
+def test_sumo_driver_cruises_at_the_limit_whatever_the_seed(
+    env_factory, seed: int, start: float
+) -> None:
     """SUMO's driver of the ego has speed factor 1 (DEFAULT_VEHTYPE's own is drawn per car
-    around 1 with deviation 0.1): on the empty 25 m/s straight it settles at the limit."""
-    env = env_factory("straight_3lane", ego_speed=20.0, ego_lane=1, ego_driver="sumo")
+    around 1 with deviation 0.1): on the empty 25 m/s straight it settles at the limit, and a
+    start above the limit is accepted (SUMO refuses one where the type allows no deviation)."""
+    env = env_factory("straight_3lane", ego_speed=start, ego_lane=1, ego_driver="sumo")
     env.reset(seed=seed)
     speeds = []
     for _ in range(150):
@@ -251,8 +254,8 @@ def test_sumo_driver_cruises_at_the_limit_whatever_the_seed(env_factory, seed: i
         speeds.append(info["speed_mps"])
         if term or trunc:
             break
-    # never above the limit, and within SUMO's dawdling (Krauss sigma) of it once settled
-    assert max(speeds) <= 25.0 + 1e-3
+    # once settled never above the limit, and within SUMO's dawdling (Krauss sigma) of it
+    assert max(speeds[-100:]) <= 25.0 + 1e-3
     assert np.mean(speeds[-50:]) > 24.5
 
 

@@ -254,11 +254,6 @@ class Sim:
         libsumo.vehicletype.setLength(EGO_TYPE, length)
         libsumo.vehicletype.setWidth(EGO_TYPE, width)
         libsumo.vehicletype.setColor(EGO_TYPE, (30, 90, 255, 255))
-        # SUMO draws each car's speed factor from its vType (DEFAULT_VEHTYPE: mean 1, dev 0.1),
-        # so a SUMO-driven ego would cruise at 0.8-1.2 of the limit by chance; it drives at the
-        # limit, as the learned driver is asked to (README, "SUMO's driver").
-        libsumo.vehicletype.setSpeedFactor(EGO_TYPE, 1.0)
-        libsumo.vehicletype.setSpeedDeviation(EGO_TYPE, 0.0)
         try:
             libsumo.vehicle.add(
                 EGO_ID,
@@ -274,7 +269,14 @@ class Sim:
             ) from exc
         self.ego_length = length
         self._ego_speed_set = False
-        if not sumo_driven:
+        if sumo_driven:
+            # SUMO draws each car's speed factor from its vType (DEFAULT_VEHTYPE: mean 1, dev
+            # 0.1), so SUMO's driver would cruise at 0.8-1.2 of the limit by chance; it drives
+            # at the limit, as the learned driver is asked to (README, "SUMO's driver"). Set on
+            # the car, not the type: a type without deviation makes SUMO refuse any departure
+            # above the limit (the training starts and some scenarios do).
+            libsumo.vehicle.setSpeedFactor(EGO_ID, 1.0)
+        else:
             libsumo.vehicle.setSpeedMode(EGO_ID, 0)
             libsumo.vehicle.setLaneChangeMode(EGO_ID, 0)
         self.place_ego(x, y, heading)
