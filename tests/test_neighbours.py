@@ -221,3 +221,50 @@ def test_a_car_off_the_route_is_placed_in_the_ego_lanes_local_frame(env_factory)
     assert r["s_gap"] == pytest.approx(want_s, abs=0.01)
     assert r["d"] == pytest.approx(want_d, abs=0.01)
     assert r["v_long"] == pytest.approx(0.0, abs=1e-6)
+
+
+@pytest.mark.parametrize("chord_rule", [False, True])
+def test_a_car_beside_on_a_later_pass_of_the_route_is_beside(
+    env_factory, tmp_path, monkeypatch, chord_rule: bool
+) -> None:
+    """On the test town the route goes north on ``7#0`` and comes back south on ``-7#0`` (the
+    other carriageway of the same street): a car standing on ``-7#0`` right beside the ego is
+    far ahead in route coordinates. Measured along the route it is no car beside (out of range,
+    or 100 m or more away; the shield never saw a car waiting beside it this way, the town's
+    collisions in tight turns); where the arc length disagrees with the distance by that much,
+    the car is measured in the ego lane's local frame, as one off the route."""
+    import sumolib
+    from road_helpers import build_city
+
+    import drl_safety.env.driving_env as de
+
+    if not chord_rule:
+        monkeypatch.setattr(de, "ROUTE_GAP_SLACK_M", math.inf)
+    city = build_city(tmp_path)
+    net = sumolib.net.readNet(str(city))
+    path, _ = net.getShortestPath(net.getEdge("7#0"), net.getEdge("-7#0"))
+    edges = [e.getID() for e in path]
+    env = env_factory(city, ego_route=edges, ego_lane=1, ego_start_pos_m=30.0, max_steps=50)
+    env.reset(seed=0)
+    u = env.unwrapped
+    sim = u.sim
+    sim.add_route("r_beside", ["-7#0"])
+    length = net.getEdge("-7#0").getLength()
+    sim.add_vehicle("beside", "r_beside", depart_lane=1, depart_pos=length - 28.0, depart_speed=0.0)
+    env.step(HOLD)
+    _hold(env, "beside")
+    obs, *_ = env.step(HOLD)
+    x, y, _, _ = sim.vehicle_pose("beside")
+    st = u.state
+    assert math.hypot(x - st.x, y - st.y) < 8.0  # really beside the ego
+    ids = u._history[-1].ids
+    if not chord_rule:
+        assert "beside" not in ids or abs(_row(obs, ids.index("beside"))["s_gap"]) > 50.0
+        return
+    r = _row(obs, ids.index("beside"))
+    lp = u.road.project(st.x, st.y)
+    c, s = math.cos(lp.heading), math.sin(lp.heading)
+    assert r["s_gap"] == pytest.approx(c * (x - st.x) + s * (y - st.y), abs=0.01)
+    assert abs(r["s_gap"]) < 8.0
+    assert r["d"] == pytest.approx(lp.lateral + c * (y - st.y) - s * (x - st.x), abs=0.01)
+    assert r["d"] > 2.0  # the other carriageway, to the ego's left

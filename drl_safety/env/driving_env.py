@@ -84,6 +84,14 @@ Obs = dict[str, NDArray[np.float32]]
 __all__ = ["REWARDS", "EgoStart", "EnvConfig", "Event", "StepFrame", "SumoDrivingEnv"]
 
 
+#: A neighbour on the route within ROUTE_GAP_NEAR_M of the ego whose arc length from it
+#: exceeds ROUTE_GAP_CHORD_FACTOR times that distance plus ROUTE_GAP_SLACK_M is measured in the
+#: ego lane's local frame: the route passes the same place twice (SumoDrivingEnv._beyond_chord).
+ROUTE_GAP_NEAR_M = 15.0
+ROUTE_GAP_CHORD_FACTOR = 2.0
+ROUTE_GAP_SLACK_M = 30.0
+
+
 @dataclass(frozen=True)
 class EgoStart:
     """Where the ego starts: route coordinate [m], lane index (0 = rightmost), speed [m/s]."""
@@ -644,7 +652,10 @@ class SumoDrivingEnv(gym.Env[Obs, NDArray[np.float32]]):
             coords[:] = math.nan
         off = np.isnan(coords)
         if not off.any():
-            return self._route_gaps(coords, coord_e, lane.index), d, v_long, v_lat
+            s_gap = self._route_gaps(coords, coord_e, lane.index)
+            far = self._beyond_chord(s_gap, sel, st)
+            if not far.any():
+                return s_gap, d, v_long, v_lat
         v_long, v_lat = v_long.copy(), v_lat.copy()
         s_gap = np.zeros(sel.shape[0])
         for k in np.flatnonzero(off).tolist():
@@ -652,12 +663,37 @@ class SumoDrivingEnv(gym.Env[Obs, NDArray[np.float32]]):
             rel = self._proj_rel_heading
             v_long[k] = sel[k, 3] * math.cos(rel)
             v_lat[k] = sel[k, 3] * math.sin(rel)
-        d[off] -= lane_right
         on_route = ~np.isnan(coords)
         if on_route.any():
             assert coord_e is not None
             s_gap[on_route] = self._route_gaps(coords[on_route], coord_e, lane.index)
+            # A route that comes back past its own start (an open route whose last edge is the
+            # reverse of its first, a detour round a block) puts cars beside the ego at route
+            # coordinates far behind or ahead: where the arc length disagrees with the
+            # distance, the car is measured in the ego lane's local frame, as off the route.
+            for k in np.flatnonzero(on_route & self._beyond_chord(s_gap, sel, st)).tolist():
+                self._local_frame(k, sel[k], st, lp, ego_lat, s_gap, d)
+                off[k] = True
+                rel = self._proj_rel_heading
+                v_long[k] = sel[k, 3] * math.cos(rel)
+                v_lat[k] = sel[k, 3] * math.sin(rel)
+        d[off] -= lane_right
         return s_gap, d, v_long, v_lat
+
+    @staticmethod
+    def _beyond_chord(
+        s_gap: NDArray[np.float64], sel: NDArray[np.float64], st: VehicleState
+    ) -> NDArray[np.bool_]:
+        """Rows within ``ROUTE_GAP_NEAR_M`` of the ego whose route arc length from it exceeds
+        ``ROUTE_GAP_CHORD_FACTOR`` times their straight-line distance plus
+        ``ROUTE_GAP_SLACK_M``: a car that close is not that far along the road (a half circle
+        is 1.57 times its diameter), so its route coordinate belongs to another pass of the
+        route by the same place. Cars further away keep their route coordinates (on a circuit,
+        the far side of the loop is no car beside the ego)."""
+        chord = np.hypot(sel[:, 0] - st.x, sel[:, 1] - st.y)
+        return (chord < ROUTE_GAP_NEAR_M) & (
+            np.abs(s_gap) > ROUTE_GAP_CHORD_FACTOR * chord + ROUTE_GAP_SLACK_M
+        )
 
     def _route_gaps(
         self, coords: NDArray[np.float64], coord_e: float | None, lane_index: int
@@ -700,11 +736,27 @@ class SumoDrivingEnv(gym.Env[Obs, NDArray[np.float32]]):
             d[k] = qi.centre_offset + qi.half_width + q.lateral
             self._proj_rel_heading = h - q.heading
         else:  # off the route: the ego lane's local frame
-            lh = lp.heading
-            rx, ry = x - st.x, y - st.y
-            s_gap[k] = rx * math.cos(lh) + ry * math.sin(lh)
-            d[k] = ego_lat + math.cos(lh) * ry - math.sin(lh) * rx
-            self._proj_rel_heading = h - lh
+            self._local_frame(k, row, st, lp, ego_lat, s_gap, d)
+
+    def _local_frame(
+        self,
+        k: int,
+        row: NDArray[np.float64],
+        st: VehicleState,
+        lp: LanePoint,
+        ego_lat: float,
+        s_gap: NDArray[np.float64],
+        d: NDArray[np.float64],
+    ) -> None:
+        """Neighbour ``k`` (packed ``row``) in the ego lane's local frame: ``s_gap[k]`` along
+        the lane's heading at the ego, ``d[k]`` from its right edge, the heading relative to
+        the lane's in ``_proj_rel_heading``."""
+        x, y, h = float(row[0]), float(row[1]), float(row[2])
+        lh = lp.heading
+        rx, ry = x - st.x, y - st.y
+        s_gap[k] = rx * math.cos(lh) + ry * math.sin(lh)
+        d[k] = ego_lat + math.cos(lh) * ry - math.sin(lh) * rx
+        self._proj_rel_heading = h - lh
 
     def _attribute(self, nb: Neighbours, hit: int) -> dict[str, Any]:
         """Kind, other vehicle and fault of this step's collision (drl_safety.env.attribution).
