@@ -92,6 +92,22 @@ ROUTE_GAP_CHORD_FACTOR = 2.0
 ROUTE_GAP_SLACK_M = 30.0
 
 
+def _local_frame(
+    row: NDArray[np.float64], st: VehicleState, lp: LanePoint, ego_lat: float
+) -> tuple[float, float, float]:
+    """A neighbour (packed ``row``: x, y, heading, ...) in the ego lane's local frame: (along
+    the lane's heading at the ego [m], from the lane's right edge [m], heading relative to the
+    lane's [rad])."""
+    x, y, h = float(row[0]), float(row[1]), float(row[2])
+    lh = lp.heading
+    rx, ry = x - st.x, y - st.y
+    return (
+        rx * math.cos(lh) + ry * math.sin(lh),
+        ego_lat + math.cos(lh) * ry - math.sin(lh) * rx,
+        h - lh,
+    )
+
+
 @dataclass(frozen=True)
 class EgoStart:
     """Where the ego starts: route coordinate [m], lane index (0 = rightmost), speed [m/s]."""
@@ -658,11 +674,10 @@ class SumoDrivingEnv(gym.Env[Obs, NDArray[np.float32]]):
                 return s_gap, d, v_long, v_lat
         v_long, v_lat = v_long.copy(), v_lat.copy()
         s_gap = np.zeros(sel.shape[0])
+        rel = np.zeros(sel.shape[0])  # heading relative to the lane measured against
         for k in np.flatnonzero(off).tolist():
             self._neighbour_by_projection(k, sel[k], st, lp, ego_lat, coords, s_gap, d)
-            rel = self._proj_rel_heading
-            v_long[k] = sel[k, 3] * math.cos(rel)
-            v_lat[k] = sel[k, 3] * math.sin(rel)
+            rel[k] = self._proj_rel_heading
         on_route = ~np.isnan(coords)
         if on_route.any():
             assert coord_e is not None
@@ -672,11 +687,10 @@ class SumoDrivingEnv(gym.Env[Obs, NDArray[np.float32]]):
             # coordinates far behind or ahead: where the arc length disagrees with the
             # distance, the car is measured in the ego lane's local frame, as off the route.
             for k in np.flatnonzero(on_route & self._beyond_chord(s_gap, sel, st)).tolist():
-                self._local_frame(k, sel[k], st, lp, ego_lat, s_gap, d)
+                s_gap[k], d[k], rel[k] = _local_frame(sel[k], st, lp, ego_lat)
                 off[k] = True
-                rel = self._proj_rel_heading
-                v_long[k] = sel[k, 3] * math.cos(rel)
-                v_lat[k] = sel[k, 3] * math.sin(rel)
+        v_long[off] = sel[off, 3] * np.cos(rel[off])
+        v_lat[off] = sel[off, 3] * np.sin(rel[off])
         d[off] -= lane_right
         return s_gap, d, v_long, v_lat
 
@@ -736,27 +750,7 @@ class SumoDrivingEnv(gym.Env[Obs, NDArray[np.float32]]):
             d[k] = qi.centre_offset + qi.half_width + q.lateral
             self._proj_rel_heading = h - q.heading
         else:  # off the route: the ego lane's local frame
-            self._local_frame(k, row, st, lp, ego_lat, s_gap, d)
-
-    def _local_frame(
-        self,
-        k: int,
-        row: NDArray[np.float64],
-        st: VehicleState,
-        lp: LanePoint,
-        ego_lat: float,
-        s_gap: NDArray[np.float64],
-        d: NDArray[np.float64],
-    ) -> None:
-        """Neighbour ``k`` (packed ``row``) in the ego lane's local frame: ``s_gap[k]`` along
-        the lane's heading at the ego, ``d[k]`` from its right edge, the heading relative to
-        the lane's in ``_proj_rel_heading``."""
-        x, y, h = float(row[0]), float(row[1]), float(row[2])
-        lh = lp.heading
-        rx, ry = x - st.x, y - st.y
-        s_gap[k] = rx * math.cos(lh) + ry * math.sin(lh)
-        d[k] = ego_lat + math.cos(lh) * ry - math.sin(lh) * rx
-        self._proj_rel_heading = h - lh
+            s_gap[k], d[k], self._proj_rel_heading = _local_frame(row, st, lp, ego_lat)
 
     def _attribute(self, nb: Neighbours, hit: int) -> dict[str, Any]:
         """Kind, other vehicle and fault of this step's collision (drl_safety.env.attribution).
