@@ -123,8 +123,12 @@ def test_controllers_see_observations_not_sumo() -> None:
             "drl_safety.env.sensors",
             "drl_safety.io",
             "drl_safety.rss",
+            "drl_safety.world.geometry",  # pure numpy rectangles (checked below)
         )
         assert all(n.startswith(allowed) for n in ours), f"controllers/{p.name} imports {ours}"
+    geometry = PKG / "world" / "geometry.py"
+    assert _roots(geometry) <= {"__future__", "bisect", "math", "numpy"}, _roots(geometry)
+    assert not _ours(geometry)
 
 
 def test_agents_know_nothing_of_sumo() -> None:

@@ -11,6 +11,8 @@ from drl_safety.env.sensors import (
     DDPG_KEYS,
     N_NEIGHBOURS,
     NEIGHBOUR_COLUMNS,
+    NEIGHBOUR_POSES_KEY,
+    NEIGHBOUR_POSES_SHAPE,
     NEIGHBOURS_KEY,
     NEIGHBOURS_SHAPE,
     OBS_LAYOUT,
@@ -60,6 +62,11 @@ def test_layout_matches_the_shield_spec() -> None:
     perm, sign = mirror_map((NEIGHBOURS_KEY,))
     assert list(perm) == list(range(128))
     assert sign.reshape(NEIGHBOURS_SHAPE)[0].tolist() == [1, 1, -1, 1, -1, 1, 1, 1]
+    assert NEIGHBOUR_POSES_KEY not in DDPG_KEYS
+    assert OBS_LAYOUT[NEIGHBOUR_POSES_KEY][0] == 64
+    perm, sign = mirror_map((NEIGHBOUR_POSES_KEY,))
+    assert list(perm) == list(range(64))
+    assert sign.reshape(NEIGHBOUR_POSES_SHAPE)[0].tolist() == [1, -1, -1, 1]  # y, heading
 
 
 @pytest.mark.parametrize(("lane", "want_d"), [(1, 0.0), (2, 3.2), (0, -3.2)])
@@ -150,6 +157,37 @@ def test_on_a_curve_the_lane_assignment_holds_where_ego_frame_y_does_not(env_fac
     st = u.state
     ego_y = math.cos(st.psi) * (y - st.y) - math.sin(st.psi) * (x - st.x)
     assert abs(ego_y - width) > 4.0  # the ego frame would put it two lanes over
+
+
+def test_neighbour_poses_are_the_same_cars_in_the_ego_frame(env_factory) -> None:
+    """``neighbourPoses``, row for row with ``neighbours``: on the circle (radius 100 m) a car
+    40 m ahead in the next lane at 5 m/s is where SUMO says, seen from the ego's centre along
+    its heading (x forward, y left: several metres left where the road curves left), its
+    heading relative to the ego's the road's turn between them, its speed SUMO's; padding
+    rows are zeros."""
+    env = env_factory("circle", ego_lane=0, ego_start_pos_m=10.0, max_steps=100)
+    env.reset(seed=0)
+    _place(env, "lead", 1, 10.0 + EGO_LEN + 40.0 + DEFAULT_LEN, speed=5.0)
+    env.step(HOLD)
+    _hold(env, "lead", 5.0)
+    obs, *_ = env.step(HOLD)
+    u = env.unwrapped
+    poses = obs[NEIGHBOUR_POSES_KEY]
+    assert poses.shape == NEIGHBOUR_POSES_SHAPE
+    assert obs[NEIGHBOURS_KEY][0, 0] == 1.0 and not obs[NEIGHBOURS_KEY][1:].any()
+    assert not poses[1:].any()
+    x, y, h, _ = u.sim.vehicle_pose("lead")
+    st = u.state
+    c, s = math.cos(st.psi), math.sin(st.psi)
+    want_x = c * (x - st.x) + s * (y - st.y)
+    want_y = c * (y - st.y) - s * (x - st.x)
+    assert poses[0, 0] == pytest.approx(want_x, abs=1e-3)
+    assert poses[0, 1] == pytest.approx(want_y, abs=1e-3)
+    assert want_x > 40.0 and want_y > 4.0  # ahead, and left where the circle bends
+    rel = math.remainder(h - st.psi, 2.0 * math.pi)
+    assert poses[0, 2] == pytest.approx(rel, abs=1e-5)
+    assert 0.3 < rel < 0.7  # about 50 m of a 100 m circle: 0.5 rad
+    assert poses[0, 3] == pytest.approx(5.0, abs=0.05)
 
 
 def test_gaps_are_continuous_around_a_circuit_with_traffic(env_factory) -> None:

@@ -17,11 +17,12 @@ import drl_safety
 from drl_safety import evaluate
 from drl_safety.controllers import make_controller
 from drl_safety.controllers.config import TrackingConfig
-from drl_safety.controllers.shield import FLAG_NAMES
+from drl_safety.controllers.shield import FLAG_NAMES, ShieldConfig
 from drl_safety.controllers.tracking import TrackingController
 from drl_safety.env.driving_env import SumoDrivingEnv
 from drl_safety.env.sensors import PATH_AHEAD_M
 from drl_safety.errors import ConfigError, RouteError, SumoError
+from drl_safety.experiments.runner import run_episode
 from drl_safety.experiments.scenario import parse_scenario
 from drl_safety.world import sim as sim_module
 from drl_safety.world.events import RampFlow
@@ -400,3 +401,43 @@ def test_a_public_city_network_with_its_demand(env_factory) -> None:
     env.close()
     env = env_factory(base / "acosta_buslanes.net.xml", ego_driver="sumo", max_steps=600, **kw)
     assert_sumo_episodes_end_by_time_or_route(env, seeds=range(5))
+
+
+def _oncoming_flow(path: Path, period_s: float, end_s: float) -> Path:
+    """Cars coming down ``-7#0`` (south, one lane) towards ``n10`` every ``period_s`` from 0 to
+    ``end_s``, turning right (west) onto ``-1#0`` there."""
+    path.write_text(
+        '<routes><route id="down" edges="-7#0 -1#0"/>'
+        f'<flow id="down" route="down" begin="0" end="{end_s}" period="{period_s}" '
+        'departSpeed="max" departLane="best"/></routes>'
+    )
+    return path
+
+
+@pytest.mark.parametrize("sweep", [True, False])
+def test_a_tight_turn_waits_for_the_oncoming_car_its_swing_would_reach(
+    city: Path, env_factory, sweep: bool
+) -> None:
+    """The right turn from ``-6#0`` (two car lanes, west) into ``7#0`` (one lane, north) at the
+    traffic light of ``n10`` is tighter than the car can turn (7 m at full lock): following
+    it, the ego's front swings about 0.8 m into ``-7#0``'s oncoming lane, up to its stop line.
+    A car comes down ``-7#0`` every 7 s for 30 s. With rule 11 (the swept path,
+    ``neighbourPoses``) the ego waits, in the junction, until the oncoming lane is clear where
+    it will swing (the cars queued at the red light there included: it waits for their green),
+    then turns and reaches the route's end untouched. Without it the ego swings into an
+    oncoming car and the collision is at its fault (found on the test town: 6 of 15
+    random-start ``tracking+shield`` episodes)."""
+    routes = _oncoming_flow(city.with_name("oncoming.rou.xml"), 7.0, 30.0)
+    env = env_factory(
+        city, route_file=routes, ego_route=["-6#0", "7#0"], ego_start_pos_m=50.0, max_steps=900
+    )
+    ctl = make_controller("tracking+shield", shield=ShieldConfig(sweep_check=sweep))
+    record, trace = run_episode(env, ctl, seed=0, trace=True)
+    assert trace is not None
+    if sweep:
+        assert record["collision"] == 0, record
+        assert record["termination"] == "end_of_road", record
+        assert (trace[f"flags_{FLAG_NAMES.index('sweep')}"] > 0).any()  # it did wait
+    else:
+        assert record["collision"] == 1, record
+        assert record["ego_at_fault"] == 1, record

@@ -173,10 +173,22 @@ action for exactly one step, with no delay and no brake lag (``world/vehicle.py`
     boxed between the lane line rule and the edge, side-swiped the car alongside. Flag
     ``longitudinal``.
 
+11. **The swept path of a tight turn** (``sweep_check``, the ``neighbourPoses`` key;
+    :mod:`drl_safety.controllers.sweep`, :meth:`Shield._sweep_bound`): while rule 3b steers,
+    the ego's next ``sweep_horizon_s`` along the path are predicted with rule 3b's law (at
+    least ``sweep_creep_speed_mps``) against every other vehicle extrapolated along its
+    heading (accelerating at up to ``sweep_other_accel_mps2``); where the ego's widened
+    footprint would overlap what a vehicle sweeps while the ego may be there, the ego stops at
+    the last pose before it where it could stand (before the junction while it is not yet in
+    it) and goes once the prediction is clear. The car turns no tighter than 7 m; city junction
+    paths are 4-6 m, so its front swings into the oncoming lane. Found on the test town
+    (``tests/road_helpers.build_city``): the ego, stopped mid-turn behind a car, set off and
+    swung into a car coming the other way, at its fault. Flag ``sweep``.
+
 The intervention flags (``last_commands["flags"]``, :data:`FLAG_NAMES`) name the rule:
 ``longitudinal`` (1), ``lateral`` (2, 2b), ``edge`` (3), ``lane_change`` (5), ``speed`` (4),
-``signal`` (6), ``turn`` (3b), ``grip`` (8), ``evade`` (9); rules 7 and 10 count as
-``longitudinal``.
+``signal`` (6), ``turn`` (3b), ``grip`` (8), ``evade`` (9), ``sweep`` (11); rules 7 and 10
+count as ``longitudinal``.
 
 Observation
 -----------
@@ -237,10 +249,13 @@ from drl_safety.controllers.config import TrackingConfig
 from drl_safety.controllers.lane_choice import LaneChoice, read_lane_choice
 from drl_safety.controllers.mobil import Car, IdmParams, MobilResult, mobil
 from drl_safety.controllers.signals import SignalStop
+from drl_safety.controllers.sweep import pursuit_poses, stop_pose
 from drl_safety.controllers.tracking import tracking_steering
 from drl_safety.env.sensors import (
     N_NEIGHBOURS,
     NEIGHBOUR_COLUMNS,
+    NEIGHBOUR_POSES_KEY,
+    NEIGHBOUR_POSES_SHAPE,
     NEIGHBOURS_KEY,
     NEIGHBOURS_SHAPE,
     PATH_AHEAD_KEY,
@@ -269,6 +284,7 @@ FLAG_NAMES = (
     "turn",
     "grip",
     "evade",
+    "sweep",
 )
 
 _MIN_SIDE_RAY_RAD = math.radians(30.0)  # rays at least this far off the heading see the edges
@@ -782,6 +798,51 @@ class ShieldConfig(Config):
         ge=0.0,
         unit="m",
         help="rule 9: bumper-to-bumper gap along the lane at which the overlap counts as cleared",
+    )
+    sweep_check: bool = param(
+        True,
+        help="rule 11 (the neighbourPoses key): in a tight junction turn (rule 3b) the ego "
+        "stops before a pose of its predicted swept path that another vehicle's extrapolated "
+        "footprint would cover (drl_safety.controllers.sweep)",
+    )
+    sweep_horizon_s: float = param(
+        3.0, gt=0.0, le=10.0, unit="s", help="rule 11: how far ahead the turn is predicted"
+    )
+    sweep_creep_speed_mps: float = param(
+        2.0,
+        gt=0.0,
+        unit="m/s",
+        help="rule 11: the prediction's speed is the ego's, at least this (a standing ego "
+        "predicts the turn it would start)",
+    )
+    sweep_margin_m: float = param(
+        0.3,
+        ge=0.0,
+        unit="m",
+        help="rule 11: the ego's predicted footprint is widened by this on every side",
+    )
+    sweep_time_factor: float = param(
+        2.0,
+        ge=1.0,
+        help="rule 11: the ego at a pose predicted at t may be there from t / this to t x this "
+        "plus sweep_slack_s",
+    )
+    sweep_slack_s: float = param(
+        0.5, ge=0.0, unit="s", help="rule 11: added to the end of each pose's time window"
+    )
+    sweep_other_accel_mps2: float = param(
+        2.6,
+        ge=0.0,
+        unit="m/s^2",
+        help="rule 11: other vehicles may accelerate at up to this (SUMO's passenger accel) to "
+        "the lane's speed limit",
+    )
+    sweep_same_direction_deg: float = param(
+        45.0,
+        ge=0.0,
+        le=180.0,
+        unit="deg",
+        help="rule 11: vehicles heading within this of the ego's are left to rules 1 and 2",
     )
     signal_decel_mps2: float | None = param(
         None,
@@ -1535,6 +1596,10 @@ class Shield:
             if evade_bound is not None and accel > evade_bound:
                 accel = evade_bound
                 reasons["evade"] = True
+        sweep_bound = self._sweep_bound(obs, ego) if turn_steer is not None else None
+        if sweep_bound is not None and accel > sweep_bound:
+            accel = sweep_bound
+            reasons["sweep"] = True
 
         out = make_action(s_final, accel)
         self.intervened = bool(np.any(np.abs(out - make_action(steer_in, accel_in)) > _CHANGE_EPS))
@@ -1919,6 +1984,72 @@ class Shield:
         wheel = math.atan(self.limits.wheelbase_m * kappa)
         self._path_speed = self._path_speed_limit(path, ahead, look)
         return clip_unit(wheel / self.limits.max_wheel_angle_rad)
+
+    def _sweep_bound(self, obs: Mapping[str, np.ndarray], ego: EgoState) -> float | None:
+        """Rule 11 (:mod:`drl_safety.controllers.sweep`): the acceleration command that stops
+        the ego at the last predicted pose of its turn before the first one another vehicle's
+        extrapolated footprint would cover; None where no pose conflicts, the option is off or
+        the ``neighbourPoses``, ``neighbours`` or ``pathAhead`` key is missing."""
+        cfg = self.cfg
+        raw_poses, raw_nb = obs.get(NEIGHBOUR_POSES_KEY), obs.get(NEIGHBOURS_KEY)
+        raw_path = obs.get(PATH_AHEAD_KEY)
+        if not cfg.sweep_check or raw_poses is None or raw_nb is None or raw_path is None:
+            return None
+        nb = np.asarray(raw_nb, dtype=float).reshape(NEIGHBOURS_SHAPE)
+        present = nb[:, COL_PRESENT] > 0.5
+        if not present.any():
+            return None
+        radar = np.asarray(raw_poses, dtype=float).reshape(NEIGHBOUR_POSES_SHAPE)[present]
+        others = np.column_stack((radar, nb[present, COL_LENGTH], nb[present, COL_WIDTH]))
+        v = max(ego.v_long, cfg.sweep_creep_speed_mps)
+        n = max(1, math.ceil(cfg.sweep_horizon_s / self.step_length_s - 1e-9))
+        path = np.asarray(raw_path, dtype=float).reshape(-1, 2)
+        look = min(
+            max(cfg.pursuit_lookahead_s * v, cfg.pursuit_lookahead_min_m),
+            cfg.pursuit_lookahead_max_m,
+        )
+        lim = self.limits
+        poses, travelled = pursuit_poses(
+            path,
+            np.asarray(PATH_AHEAD_M[: len(path)], dtype=float),
+            speed_mps=v,
+            step_s=self.step_length_s,
+            n_steps=n,
+            lookahead_m=look,
+            wheelbase_m=lim.wheelbase_m,
+            rear_axle_m=lim.rear_axle_m,
+            max_wheel_angle_rad=lim.max_wheel_angle_rad,
+        )
+        j = stop_pose(
+            poses,
+            self.step_length_s * np.arange(n + 1, dtype=float),
+            others,
+            ego_length_m=lim.length_m,
+            ego_width_m=lim.width_m,
+            margin_m=cfg.sweep_margin_m,
+            time_factor=cfg.sweep_time_factor,
+            slack_s=cfg.sweep_slack_s,
+            same_direction_rad=math.radians(cfg.sweep_same_direction_deg),
+            accel_mps2=cfg.sweep_other_accel_mps2,
+            speed_cap_mps=ego.speed_limit,
+        )
+        if j is None:
+            return None
+        room = float(travelled[j])
+        raw_turn = obs.get(TURN_AHEAD_KEY)
+        to_junction = float(np.asarray(raw_turn).ravel()[0]) if raw_turn is not None else 0.0
+        if to_junction > 0.0:  # not yet in the junction: wait before it, blocking no one
+            room = min(room, max(0.0, to_junction - 0.5 * lim.length_m - cfg.sweep_margin_m))
+        a = rss.acceleration_bound(
+            room,
+            max(0.0, ego.v_long),
+            0.0,
+            self.rho_s,
+            self._a_cap(ego),
+            self.b_min_ego,
+            self.cfg.b_max_other_min_mps2,
+        )
+        return self.command_for_accel(max(a, -self.limits.max_decel_mps2), ego)
 
     def _path_speed_limit(
         self, path: NDArray[np.float64], ahead: NDArray[np.float64], look: float

@@ -42,6 +42,8 @@ from drl_safety.env.route import LaneReference, start_lane
 from drl_safety.env.sensors import (
     LANE_CHOICE_KEY,
     N_NEIGHBOURS,
+    NEIGHBOUR_POSES_KEY,
+    NEIGHBOUR_POSES_SHAPE,
     NEIGHBOUR_RANGE_M,
     NEIGHBOURS_KEY,
     NEIGHBOURS_SHAPE,
@@ -150,6 +152,7 @@ class StepFrame(NamedTuple):
     stall_steps: int  # the stall clock if this step counts
     end_of_road: bool
     neighbours_obs: NDArray[np.float32] | None = None  # the ``neighbours`` key (16, 8)
+    poses_obs: NDArray[np.float32] | None = None  # the ``neighbourPoses`` key (16, 4)
     safe_speed: float = NO_LEADER_SAFE_SPEED_MPS  # SUMO's safe speed for the ego [m/s]
     attribution: dict[str, Any] | None = None  # collision_kind, ..., at a collision step
     signal: SignalAhead | None = None  # the next traffic light within SIGNAL_RANGE_M
@@ -507,7 +510,7 @@ class SumoDrivingEnv(gym.Env[Obs, NDArray[np.float32]]):
         gap, ttc, collided, hit = self._interactions(st, nb)
         signal, red_entry = self._signal(first, st.vx)
         v_axis = st.vx * math.cos(lane_err) + st.vy * math.sin(lane_err)
-        neighbours_obs = self._neighbours_obs(st, lp, lane, lane_err, nb)
+        neighbours_obs, poses_obs = self._neighbours_obs(st, lp, lane, lane_err, nb)
         attribution = self._attribute(nb, hit) if collided and not first else None
         return StepFrame(
             first=first,
@@ -529,6 +532,7 @@ class SumoDrivingEnv(gym.Env[Obs, NDArray[np.float32]]):
                 and self._coord >= self.route.length - self.params.length
             ),
             neighbours_obs=neighbours_obs,
+            poses_obs=poses_obs,
             attribution=attribution,
             safe_speed=self.sim.ego_safe_speed(max(0.0, st.vx), self._range),
             signal=signal,
@@ -585,9 +589,10 @@ class SumoDrivingEnv(gym.Env[Obs, NDArray[np.float32]]):
 
     def _neighbours_obs(
         self, st: VehicleState, lp: LanePoint, lane: LaneInfo, lane_err: float, nb: Neighbours
-    ) -> NDArray[np.float32]:
-        """The ``neighbours`` observation (README; drl_safety.controllers.shield) and one
-        ring-buffer entry of the relative state for collision attribution.
+    ) -> tuple[NDArray[np.float32], NDArray[np.float32]]:
+        """The ``neighbours`` and ``neighbourPoses`` observations (README;
+        drl_safety.controllers.shield, drl_safety.controllers.sweep) and one ring-buffer entry
+        of the relative state for collision attribution.
 
         The 16 nearest by Euclidean distance are picked first (vectorised); only those get road
         coordinates: a vehicle on an edge of the ego route from SUMO's own lane position (front
@@ -597,6 +602,7 @@ class SumoDrivingEnv(gym.Env[Obs, NDArray[np.float32]]):
         Route coordinates become arc lengths along the centreline of the ego's lane index.
         """
         out = np.zeros(NEIGHBOURS_SHAPE, dtype=np.float32)
+        poses = np.zeros(NEIGHBOUR_POSES_SHAPE, dtype=np.float32)
         n = len(nb.ids)
         lane_right = lane.centre_offset + lane.half_width  # ego lane centre from the right edge
         ego_lat = lane_right + lp.lateral
@@ -604,7 +610,7 @@ class SumoDrivingEnv(gym.Env[Obs, NDArray[np.float32]]):
         t_s = self._steps * self.config.step_length
         if n == 0:
             self._history.append(_HistoryEntry(t_s, (), np.zeros((0, 9)), ego_lat, ego_v_long))
-            return out
+            return out, poses
         packed = (
             nb.packed
             if nb.packed is not None
@@ -636,13 +642,21 @@ class SumoDrivingEnv(gym.Env[Obs, NDArray[np.float32]]):
             order = order[dist[order] <= NEIGHBOUR_RANGE_M]
         rows = rows[order]
         out[: rows.shape[0]] = rows[:, :8]
+        picked = sel[order]
+        c, s_ = math.cos(st.psi), math.sin(st.psi)
+        dx, dy = picked[:, 0] - st.x, picked[:, 1] - st.y
+        m = rows.shape[0]
+        poses[:m, 0] = dx * c + dy * s_
+        poses[:m, 1] = dy * c - dx * s_
+        poses[:m, 2] = np.remainder(picked[:, 2] - st.psi + math.pi, 2.0 * math.pi) - math.pi
+        poses[:m, 3] = picked[:, 3]
         # attribution history: the rows with the lateral position from the right edge
         rows[:, 2] += lane_right
         keep = order.tolist()
         ids = tuple([nb.ids[idx_list[j]] for j in keep])
         types = tuple([det.type_id[j] for j in keep])
         self._history.append(_HistoryEntry(t_s, ids, rows, ego_lat, ego_v_long, types))
-        return out
+        return out, poses
 
     def _road_coords(
         self,
@@ -852,6 +866,11 @@ class SumoDrivingEnv(gym.Env[Obs, NDArray[np.float32]]):
             frame.neighbours_obs
             if frame.neighbours_obs is not None
             else np.zeros(NEIGHBOURS_SHAPE, np.float32)
+        )
+        obs[NEIGHBOUR_POSES_KEY] = (
+            frame.poses_obs
+            if frame.poses_obs is not None
+            else np.zeros(NEIGHBOUR_POSES_SHAPE, np.float32)
         )
         obs[SIGNAL_DISTANCE_KEY], obs[SIGNAL_STATE_KEY] = signal_obs(frame.signal)
         obs[LANE_CHOICE_KEY] = self.lane_choices(lp.lane)

@@ -62,6 +62,14 @@ N_NEIGHBOURS = 16
 NEIGHBOUR_RANGE_M = SENSOR_RANGE_M
 NEIGHBOUR_COLUMNS = ("present", "s_gap", "d", "v_long", "v_lat", "length", "width", "decel")
 NEIGHBOURS_SHAPE = (N_NEIGHBOURS, len(NEIGHBOUR_COLUMNS))
+#: The same vehicles, row for row, as a radar sees them (drl_safety.controllers.sweep): the
+#: centre (x forward, y left) [m] in the ego frame from the ego's centre, the heading relative
+#: to the ego's [rad, wrapped to (-pi, pi]] and the speed [m/s]; padding rows all zeros (the
+#: ``present`` column of ``neighbours`` says which rows are vehicles). Not part of the paper's
+#: DDPG inputs.
+NEIGHBOUR_POSES_KEY = "neighbourPoses"
+NEIGHBOUR_POSE_COLUMNS = ("x", "y", "heading", "speed")
+NEIGHBOUR_POSES_SHAPE = (N_NEIGHBOURS, len(NEIGHBOUR_POSE_COLUMNS))
 
 #: The next traffic light on the ego's route (README "Signals"): ``signalDistance`` is the
 #: distance [m] from the ego's front bumper to the stop line of its next signal within
@@ -127,6 +135,12 @@ OBS_LAYOUT: dict[str, tuple[int, float, float, float]] = {
     "speedRatio": (1, -np.inf, np.inf, 1.0),
     "latAccelAhead": (5, -np.inf, np.inf, 1.0),
     NEIGHBOURS_KEY: (N_NEIGHBOURS * len(NEIGHBOUR_COLUMNS), -np.inf, np.inf, SENSOR_RANGE_M),
+    NEIGHBOUR_POSES_KEY: (
+        N_NEIGHBOURS * len(NEIGHBOUR_POSE_COLUMNS),
+        -np.inf,
+        np.inf,
+        SENSOR_RANGE_M,
+    ),
     SIGNAL_DISTANCE_KEY: (1, 0.0, SIGNAL_RANGE_M, SIGNAL_RANGE_M),
     SIGNAL_STATE_KEY: (len(SIGNAL_STATES), 0.0, 1.0, 1.0),
     LANE_CHOICE_KEY: (len(LANE_CHOICE_FIELDS), 0.0, np.inf, 1.0),
@@ -136,6 +150,7 @@ OBS_LAYOUT: dict[str, tuple[int, float, float, float]] = {
 #: Keys whose observation is not a vector.
 OBS_SHAPES: dict[str, tuple[int, ...]] = {
     NEIGHBOURS_KEY: NEIGHBOURS_SHAPE,
+    NEIGHBOUR_POSES_KEY: NEIGHBOUR_POSES_SHAPE,
     PATH_AHEAD_KEY: PATH_AHEAD_SHAPE,
 }
 
@@ -294,6 +309,13 @@ def mirror_map(
             width = len(NEIGHBOUR_COLUMNS)
             perm.extend(start + i for i in local)
             sign.extend(-1.0 if i % width in (2, 4) else 1.0 for i in local)  # d, v_lat
+            start += n
+            continue
+        elif k == NEIGHBOUR_POSES_KEY:
+            local = list(range(n))
+            width = len(NEIGHBOUR_POSE_COLUMNS)
+            perm.extend(start + i for i in local)
+            sign.extend(-1.0 if i % width in (1, 2) else 1.0 for i in local)  # y, heading
             start += n
             continue
         elif k == "wheelSpinVel":

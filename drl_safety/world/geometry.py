@@ -112,23 +112,29 @@ def rect_corners(
 
 
 def _axes(corners: FloatArray) -> FloatArray:
-    """Unit edge normals of rectangles (M, 2 axes, 2)."""
-    e1 = corners[:, 1] - corners[:, 0]
-    e2 = corners[:, 3] - corners[:, 0]
-    ax = np.stack([e1, e2], axis=1)
+    """Unit edge normals of rectangles (..., 2 axes, 2)."""
+    e1 = corners[..., 1, :] - corners[..., 0, :]
+    e2 = corners[..., 3, :] - corners[..., 0, :]
+    ax = np.stack([e1, e2], axis=-2)
     return ax / np.linalg.norm(ax, axis=-1, keepdims=True)
+
+
+def rects_overlap_pairs(a: FloatArray, b: FloatArray) -> NDArray[np.bool_]:
+    """Separating-axis test of rectangles ``a`` (..., 4, 2) against ``b`` (..., 4, 2), pair by
+    pair (the leading shapes broadcast). Touching counts as overlapping."""
+    a, b = np.broadcast_arrays(a, b)
+    axes = np.concatenate([_axes(a), _axes(b)], axis=-2)  # (..., 4 axes, 2)
+    pa = np.einsum("...kd,...cd->...kc", axes, a)  # (..., 4 axes, 4 corners)
+    pb = np.einsum("...kd,...cd->...kc", axes, b)
+    separated = (pa.max(axis=-1) < pb.min(axis=-1)) | (pb.max(axis=-1) < pa.min(axis=-1))
+    return ~separated.any(axis=-1)
 
 
 def rects_overlap(a: FloatArray, b: FloatArray) -> NDArray[np.bool_]:
     """Separating-axis test of one rectangle ``a`` (4, 2) against many ``b`` (M, 4, 2)."""
     if b.shape[0] == 0:
         return np.zeros(0, dtype=bool)
-    m = b.shape[0]
-    axes = np.concatenate([np.broadcast_to(_axes(a[None])[0], (m, 2, 2)), _axes(b)], axis=1)
-    pa = np.einsum("mkd,cd->mkc", axes, a)  # (M, 4 axes, 4 corners)
-    pb = np.einsum("mkd,mcd->mkc", axes, b)
-    separated = (pa.max(axis=2) < pb.min(axis=2)) | (pb.max(axis=2) < pa.min(axis=2))
-    return ~separated.any(axis=1)
+    return rects_overlap_pairs(a[None], b)
 
 
 def _point_segment_dist(p: FloatArray, s0: FloatArray, s1: FloatArray) -> FloatArray:
