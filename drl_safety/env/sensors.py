@@ -266,6 +266,13 @@ def flatten(
     ).astype(np.float32, copy=False)
 
 
+#: Row keys for :func:`mirror_map`: (columns per row, the columns that change sign).
+_ROW_FLIPS: dict[str, tuple[int, tuple[int, ...]]] = {
+    NEIGHBOURS_KEY: (len(NEIGHBOUR_COLUMNS), (2, 4)),  # d, v_lat
+    NEIGHBOUR_POSES_KEY: (len(NEIGHBOUR_POSE_COLUMNS), (1, 2)),  # y, heading
+}
+
+
 def mirror_map(
     keys: Sequence[str] = DDPG_KEYS,
     track_angles_deg: Sequence[float] | None = None,
@@ -304,18 +311,10 @@ def mirror_map(
         n = len(fan) if k == "track" else OBS_LAYOUT[k][0]
         if k in ("track", "focus"):
             local = list(range(n - 1, -1, -1))
-        elif k == NEIGHBOURS_KEY:
-            local = list(range(n))
-            width = len(NEIGHBOUR_COLUMNS)
-            perm.extend(start + i for i in local)
-            sign.extend(-1.0 if i % width in (2, 4) else 1.0 for i in local)  # d, v_lat
-            start += n
-            continue
-        elif k == NEIGHBOUR_POSES_KEY:
-            local = list(range(n))
-            width = len(NEIGHBOUR_POSE_COLUMNS)
-            perm.extend(start + i for i in local)
-            sign.extend(-1.0 if i % width in (1, 2) else 1.0 for i in local)  # y, heading
+        elif k in _ROW_FLIPS:  # per-vehicle rows: the lateral columns change sign
+            width, flipped = _ROW_FLIPS[k]
+            perm.extend(range(start, start + n))
+            sign.extend(-1.0 if i % width in flipped else 1.0 for i in range(n))
             start += n
             continue
         elif k == "wheelSpinVel":
