@@ -74,6 +74,33 @@ def test_train_config_names_a_bad_preset_and_road_range() -> None:
     assert TrainConfig(validation_roads=3).validation_seeds == range(10_000, 10_003)
 
 
+def test_a_splits_grip_fraction_picks_roads_built_with_it(tmp_path, monkeypatch) -> None:
+    """The generator's default grip fraction (0.8) keeps the road's name; another builds the
+    same seed with it (its curves may need that share of the grip at the limit, so its limits
+    are at least as high) and names the file; a fraction out of (0, 1] is an error naming it."""
+    from drl_safety.world import road_generator as rg
+
+    monkeypatch.setattr(rg, "GENERATED_DIR", tmp_path)
+    cfg = TrainConfig(validation_grip_fraction=0.95)
+    assert cfg.road_net(10_000) == "generated:10000"  # training roads: the default
+    net = Path(cfg.road_net(10_000, validation=True))
+    assert net.is_file() and net.parent == tmp_path
+    meta = json.loads(net.with_suffix("").with_suffix(".json").read_text())
+    assert meta["grip"]["grip_fraction"] == 0.95
+    default = json.loads(
+        Path(rg.generated_road(10_000, cache_dir=tmp_path))
+        .with_suffix("")
+        .with_suffix(".json")
+        .read_text()
+    )
+    assert default["grip"]["grip_fraction"] == 0.8
+    assert meta["speed_limit_kmh"] >= default["speed_limit_kmh"]
+    assert meta["max_lat_accel_at_limit_mps2"] <= 0.95 * meta["grip"]["lateral_accel_limit_mps2"]
+    with pytest.raises(ConfigError) as err:
+        TrainConfig(train_grip_fraction=1.2)
+    assert err.value.key_path == "train_grip_fraction"
+
+
 # ------------------------------------------------------------------ reward
 def test_lane_limit_terms_by_hand() -> None:
     grip = 7.848

@@ -161,6 +161,16 @@ class TrainConfig(Config):
         4, ge=1, le=1000, help="validation circuits (seeds 10000..), one episode each"
     )
     validation_max_steps: int = param(1000, gt=0, help="steps of one validation episode")
+    train_grip_fraction: float = param(
+        0.8,
+        gt=0.0,
+        le=1.0,
+        help="the training roads' grip_fraction (drl_safety.world.road_generator.RoadSpec: the "
+        "share of the cornering limit their curves may need at the speed limit)",
+    )
+    validation_grip_fraction: float = param(
+        0.8, gt=0.0, le=1.0, help="the validation roads' grip_fraction (as train_grip_fraction)"
+    )
     action_mode: str = param(
         "direct",
         help="what the actor's two outputs mean (drl_safety.controllers.commands): direct (the "
@@ -221,6 +231,16 @@ class TrainConfig(Config):
         from drl_safety.world.road_generator import VALIDATION_SEEDS
 
         return VALIDATION_SEEDS[: self.validation_roads]
+
+    def road_net(self, seed: int, *, validation: bool = False) -> str:
+        """The env's ``net`` for the generated road ``seed``: its name where the split's grip
+        fraction is the generator's default, else the path of the road built with it."""
+        from drl_safety.world.road_generator import RoadSpec, generated_road
+
+        grip = self.validation_grip_fraction if validation else self.train_grip_fraction
+        if grip == RoadSpec().grip_fraction:
+            return f"generated:{seed}"
+        return str(generated_road(seed, spec=RoadSpec(grip_fraction=grip)))
 
 
 # --------------------------------------------------------------------------- env
@@ -496,7 +516,9 @@ class TrainerState:
 
     def env_net(self) -> str:
         """The network the env is on: the current training road in road mode, else --net."""
-        return f"generated:{self.road_seed}" if self.road_mode and self.road_seed >= 0 else self.net
+        if self.road_mode and self.road_seed >= 0:
+            return self.train_config.road_net(self.road_seed)
+        return self.net
 
     def to_dict(self) -> dict[str, Any]:
         return {"version": TRAINER_VERSION, **self.__dict__}
@@ -949,7 +971,7 @@ class Trainer:
 
         scores = []
         for i, road_seed in enumerate(cfg.validation_seeds):
-            road = f"generated:{road_seed}"
+            road = cfg.road_net(road_seed, validation=True)
             tenv.switch_net(road, random_start=False, max_steps=cfg.validation_max_steps)
             base: Any = tenv.env.unwrapped
             lanes = len(base.road.edge_lanes[base.route.edges[0]])
@@ -966,7 +988,7 @@ class Trainer:
                 {
                     "step": agent.env_steps,
                     "episode": state.episode,
-                    "road": road,
+                    "road": f"generated:{road_seed}",
                     "lane": i % lanes,
                     "score": score,
                     **{k: rec[k] for k in ROAD_EVAL_COLUMNS[5:-1]},
