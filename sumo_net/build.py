@@ -247,6 +247,54 @@ def circle() -> NetSpec:
     return NetSpec("circle", tuple(nodes), tuple(edges))
 
 
+TOWN_OPTIONS: tuple[str, ...] = (
+    "--sidewalks.guess",
+    "true",
+    "--walkingareas",
+    "true",
+    "--tls.guess",
+    "true",
+)
+"""netconvert's OpenStreetMap-like guesses for the town: sidewalks, walking areas, lights."""
+
+
+def town() -> NetSpec:
+    """A small OpenStreetMap-like town: a 3 x 3 grid of nodes ``nIJ`` 100 m apart, the middle
+    one (``n11``) 12 m north so streets meet at angles; two-way streets (ids ``k#0`` one way
+    and ``-k#0`` the other, as OpenStreetMap's), two car lanes per direction on the east-west
+    streets and one on the north-south ones, 50 km/h; netconvert guesses sidewalks (lane 0 of
+    every street), walking areas and traffic lights (``TOWN_OPTIONS``). The junction paths of
+    its right turns are tighter than the default car turns (7 m at full lock)."""
+    pos = {
+        (i, j): (100.0 * i, 100.0 * j + (12.0 if (i, j) == (1, 1) else 0.0))
+        for i in range(3)
+        for j in range(3)
+    }
+    nodes = tuple(NodeSpec(f"n{i}{j}", x, y) for (i, j), (x, y) in pos.items())
+    edges: list[EdgeSpec] = []
+    k = 1
+    for i, j in sorted(pos):
+        for di, dj in ((1, 0), (0, 1)):
+            if (i + di, j + dj) not in pos:
+                continue
+            a, b = (i, j), (i + di, j + dj)
+            lanes = 2 if dj == 0 else 1
+            for eid, u, v in ((f"{k}#0", a, b), (f"-{k}#0", b, a)):
+                edges.append(
+                    EdgeSpec(
+                        eid,
+                        f"n{u[0]}{u[1]}",
+                        f"n{v[0]}{v[1]}",
+                        (pos[u], pos[v]),
+                        lanes,
+                        13.89,
+                        spread_type="right",
+                    )
+                )
+            k += 1
+    return NetSpec("town", nodes, tuple(edges), netconvert_extra=TOWN_OPTIONS)
+
+
 NETWORKS: dict[str, Callable[[], NetSpec]] = {
     "train_circuit": train_circuit,
     "test_circuit": test_circuit,
@@ -254,6 +302,7 @@ NETWORKS: dict[str, Callable[[], NetSpec]] = {
     "straight_1lane": straight_1lane,
     "straight_3lane": straight_3lane,
     "circle": circle,
+    "town": town,
 }
 assert tuple(NETWORKS) == BUILTIN_NETS, (
     "drl_safety.world.road_networks.BUILTIN_NETS out of sync with build.py"
@@ -276,7 +325,7 @@ def build(name: str, out_dir: Path = HERE) -> Path:
     """Write the sources of network ``name`` and build its ``.net.xml`` in ``out_dir``."""
     spec = NETWORKS[name]()
     road_builder.write_sources(spec, out_dir, HEADER)
-    return run_netconvert(name, out_dir, lane_width=spec.lane_width)
+    return run_netconvert(name, out_dir, lane_width=spec.lane_width, extra=spec.netconvert_extra)
 
 
 def main(argv: Sequence[str] | None = None) -> int:

@@ -441,3 +441,25 @@ def test_a_tight_turn_waits_for_the_oncoming_car_its_swing_would_reach(
     else:
         assert record["collision"] == 1, record
         assert record["ego_at_fault"] == 1, record
+
+
+def test_the_town_scenario_does_not_freeze_after_an_aborted_lane_change() -> None:
+    """``scenarios/town_traffic.toml`` (the builtin ``town``, random starts, generated traffic)
+    seed 1: the tracker, shielded, comes out of the middle junction into the left lane of
+    ``8#0``, which does not continue along its route; its change right is aborted (a car in
+    the way) and, stopped at the lane's end, it used to wait for ever, the abort unable to
+    steer a standing car back (30 s standing, 94 m in 60 s). Now the aborted change is dropped
+    when the car stands and the strategic change starts again once it is safe."""
+    from drl_safety.experiments.runner import make_env_for
+    from drl_safety.experiments.scenario import load_scenario
+
+    sc = load_scenario(Path(drl_safety.__file__).parents[1] / "scenarios" / "town_traffic.toml")
+    ctl = make_controller("tracking+shield")
+    env = make_env_for(sc, ctl)
+    try:
+        record, _ = run_episode(env, ctl, seed=1)
+    finally:
+        env.close()
+    assert record["collision"] == 0 and record["off_road"] == 0, record
+    assert record["standstill_s"] < 10.0, record
+    assert record["distance_m"] > 200.0, record

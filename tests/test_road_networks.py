@@ -132,6 +132,7 @@ EXPECTED_EDGES = {
     "straight_1lane": {"s0"},
     "straight_3lane": {"s0"},
     "circle": set(CIRCLE_EDGES),
+    "town": {f"{sign}{k}#0" for k in range(1, 13) for sign in ("", "-")},
 }
 
 
@@ -144,7 +145,36 @@ def test_every_builtin_net_loads_with_the_documented_edges(
         assert normal == EXPECTED_EDGES[name], name
         for edge in net.getEdges(withInternal=False):
             for lane in edge.getLanes():
-                assert lane.getWidth() == pytest.approx(LANE_WIDTH), lane.getID()
+                if lane.allows("passenger"):  # the town's guessed sidewalks are 2 m
+                    assert lane.getWidth() == pytest.approx(LANE_WIDTH), lane.getID()
+
+
+def test_the_town_is_a_grid_of_two_way_streets_with_sidewalks_and_lights(
+    nets: dict[str, sumolib.net.Net],
+) -> None:
+    """Every street both ways, lanes right of its centreline (the two directions side by side,
+    not on top of each other), a sidewalk as lane 0, two car lanes east-west and one
+    north-south, lights at the three junctions of the middle column, no turnarounds."""
+    net = nets["town"]
+    for edge in net.getEdges(withInternal=False):
+        eid = edge.getID()
+        twin = net.getEdge(eid[1:] if eid.startswith("-") else f"-{eid}")
+        assert twin.getFromNode() == edge.getToNode()
+        lanes = edge.getLanes()
+        assert not lanes[0].allows("passenger") and lanes[0].allows("pedestrian")
+        (x0, y0), (x1, y1) = edge.getFromNode().getCoord(), edge.getToNode().getCoord()
+        horizontal = abs(x1 - x0) > abs(y1 - y0)
+        assert len(lanes) - 1 == (2 if horizontal else 1), eid
+        # the car lanes lie right of the direction of travel: offset from the twin's
+        a = np.asarray(lanes[1].getShape()).mean(axis=0)
+        b = np.asarray(twin.getLanes()[1].getShape()).mean(axis=0)
+        assert np.hypot(*(a - b)) >= LANE_WIDTH - 1e-6, eid  # with "center": 0
+        assert edge.getSpeed() == pytest.approx(13.89)
+        for lane in lanes:
+            for conn in lane.getOutgoing():
+                assert conn.getTo() != twin, f"{eid} turns around"
+    lights = sorted(n.getID() for n in net.getNodes() if n.getType() == "traffic_light")
+    assert lights == ["n10", "n11", "n12"]
 
 
 @pytest.mark.parametrize(

@@ -287,6 +287,7 @@ FLAG_NAMES = (
     "sweep",
 )
 
+_STANDING_MPS = 0.5  # below this an aborted lane change is dropped (it cannot steer back)
 _MIN_SIDE_RAY_RAD = math.radians(30.0)  # rays at least this far off the heading see the edges
 _FIT_MAX_AHEAD_M = 60.0  # edge points used for the curvature fit, along the road [m]
 _MAX_CURVATURE = 1.0 / 20.0  # [1/m] clamp of the fitted road curvature
@@ -2467,6 +2468,11 @@ class Shield:
                 self._target_rel = 0  # abort: back to the old lane's centre
             if self._target_rel == 0 and (abs(ego.offset) < self.cfg.lane_change_done_m or inside):
                 self._end_lane_change()  # abort done: the footprint is back inside the old lane
+            elif self._target_rel == 0 and ego.v_long < _STANDING_MPS:
+                # A standing car cannot steer back (found on the town: stopped at the end of a
+                # lane that runs out after an abort, it waited for ever); decide afresh, the
+                # strategic change out of the lane included, once it is safe.
+                self._end_lane_change()
             return
         if not self.cfg.lane_changes:
             return

@@ -275,6 +275,7 @@ class EdgeSpec:
     num_lanes: int
     speed: float
     priority: int = 1
+    spread_type: str = "center"  # "right": lanes right of the shape (two-way streets)
 
 
 @dataclass(frozen=True)
@@ -296,6 +297,7 @@ class NetSpec:
     edges: tuple[EdgeSpec, ...]
     connections: tuple[ConnectionSpec, ...] = ()
     lane_width: float = DEFAULT_LANE_WIDTH  # [m] every lane of the network
+    netconvert_extra: tuple[str, ...] = ()  # options added to netconvert_options()
 
 
 def split_edges(
@@ -429,7 +431,8 @@ def edges_xml(spec: NetSpec, header: str) -> str:
         lines.append(
             f'    <edge id="{e.id}" from="{e.from_node}" to="{e.to_node}" '
             f'priority="{e.priority}" numLanes="{e.num_lanes}" speed="{e.speed:.2f}" '
-            f'width="{spec.lane_width:.2f}" spreadType="center" shape="{_fmt_shape(e.shape)}"/>\n'
+            f'width="{spec.lane_width:.2f}" spreadType="{e.spread_type}" '
+            f'shape="{_fmt_shape(e.shape)}"/>\n'
         )
     lines.append("</edges>\n")
     return "".join(lines)
@@ -470,6 +473,7 @@ def run_netconvert(
     out_dir: Path,
     *,
     lane_width: float = DEFAULT_LANE_WIDTH,
+    extra: Sequence[str] = (),
     log: Callable[[str], None] | None = print,
 ) -> Path:
     """Build ``out_dir/NAME.net.xml`` from the sources written by :func:`write_sources`.
@@ -477,7 +481,8 @@ def run_netconvert(
     netconvert runs inside ``out_dir`` with relative file names, so the configuration echoed
     in the output header holds no absolute paths, and the build time is removed from that
     header: the output is byte-for-byte reproducible. ``lane_width`` must be the network's
-    (:attr:`NetSpec.lane_width`); netconvert's messages (warnings), if any, go to ``log``.
+    (:attr:`NetSpec.lane_width`), ``extra`` its :attr:`NetSpec.netconvert_extra`; netconvert's
+    messages (warnings), if any, go to ``log``.
 
     Raises:
         subprocess.CalledProcessError: netconvert failed (its output is logged first).
@@ -491,7 +496,7 @@ def run_netconvert(
     ]
     if (out_dir / f"{name}.con.xml").is_file():
         args += ["--connection-files", f"{name}.con.xml"]
-    args += [*netconvert_options(lane_width), "--output-file", f"{name}.net.xml"]
+    args += [*netconvert_options(lane_width), *extra, "--output-file", f"{name}.net.xml"]
     result = subprocess.run(args, cwd=out_dir, capture_output=True, text=True, check=False)
     output = (result.stdout + result.stderr).strip()
     if output and log is not None:

@@ -24,6 +24,7 @@ BUILTIN_NETS: tuple[str, ...] = (
     "straight_1lane",
     "straight_3lane",
     "circle",
+    "town",
 )
 """Names accepted by :func:`resolve_net`; each is ``NET_DIR / f"{name}.net.xml"``."""
 
