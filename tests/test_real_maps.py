@@ -463,3 +463,23 @@ def test_the_town_scenario_does_not_freeze_after_an_aborted_lane_change() -> Non
     assert record["collision"] == 0 and record["off_road"] == 0, record
     assert record["standstill_s"] < 10.0, record
     assert record["distance_m"] > 200.0, record
+
+
+def test_an_ego_that_leaves_its_route_stays_in_the_simulation() -> None:
+    """``town_traffic`` seed 5 with ``ddpg+sumo-safe-speed`` (no junction rules: the learner
+    turns the wrong way at ``n10``): free placement (``moveToXY``) in the junction makes SUMO
+    route the ego ``-6#0 -1#0``, off its route; SUMO used to drop it at that route's end (the
+    batch row crashed, "Vehicle 'ego' is not known"). Off the route, the ego's SUMO route is
+    aimed back at the route's last edge, so the episode runs to its time limit."""
+    from drl_safety.experiments.runner import make_env_for
+    from drl_safety.experiments.scenario import load_scenario
+
+    sc = load_scenario(Path(drl_safety.__file__).parents[1] / "scenarios" / "town_traffic.toml")
+    ctl = make_controller("ddpg+sumo-safe-speed")
+    env = make_env_for(sc, ctl)
+    try:
+        record, trace = run_episode(env, ctl, seed=5, trace=True)
+    finally:
+        env.close()
+    assert record["termination"] == "time_limit", record
+    assert trace is not None and len(trace) == 600

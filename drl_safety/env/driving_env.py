@@ -392,7 +392,7 @@ class SumoDrivingEnv(gym.Env[Obs, NDArray[np.float32]]):
             lane = int(rng.integers(0, len(self.road.edge_lanes[edge])))
             x, y, h = self.road.route_pose(self.route, coord + half_len, lane)
         sumo_route = self._sumo_route = self._ego_sumo_route(coord)
-        self._route_checks = 0
+        self._route_check = False
         first = self.road.edge_lanes[sumo_route[0]]
         sumo_lane = self.road.lanes[first[min(lane, len(first) - 1)]].sumo_index
         x -= st.lateral_offset_m * math.sin(h)
@@ -477,12 +477,11 @@ class SumoDrivingEnv(gym.Env[Obs, NDArray[np.float32]]):
             self._lane_point = lp = self.lane_ref.locate(st.x, st.y, self._seg_hint)
             free = self.placer.free_steps
             self.placer.place(self.sim, st, lp)
-            if self.placer.free_steps != free:  # moveToXY may cut the ego's SUMO route short
-                self._route_checks = 10  # (checked until the ego is back on a normal edge)
+            if self.placer.free_steps != free:  # moveToXY may replace the ego's SUMO route
+                self._route_check = True  # (checked until it is ours again on a normal edge)
         self.sim.step()
-        if self._route_checks > 0:
-            self._route_checks -= 1
-            self.sim.keep_ego_route(self._sumo_route)
+        if self._route_check:
+            self._route_check = not self.sim.keep_ego_route(self._sumo_route)
         self._steps += 1
 
     def _measure(self, first: bool) -> StepFrame:

@@ -7,6 +7,7 @@ radians counter-clockwise from +x.
 
 from __future__ import annotations
 
+import contextlib
 import math
 import os
 from collections.abc import Sequence
@@ -303,25 +304,38 @@ class Sim:
         except libsumo.TraCIException:
             libsumo.vehicle.moveToXY(EGO_ID, "", -1, fx, fy, angle, keepRoute=2)
 
-    def keep_ego_route(self, edges: Sequence[str]) -> None:
+    def keep_ego_route(self, edges: Sequence[str]) -> bool:
         """Give the ego back the route ``edges`` (from its current edge on) where a free
-        placement (``moveToXY`` keepRoute=2) replaced it by the current edge alone: SUMO
-        would let the ego arrive, i.e. drop it, at that edge's end. Nothing on an internal
-        lane, off ``edges``, or where the route still goes on."""
+        placement (``moveToXY`` keepRoute=2) replaced it: SUMO maps the ego to the nearest
+        lane and routes it from there, by its current edge alone or, from an edge off the route
+        (a junction's corner, seen on the town), by that edge and the best one on to where the
+        ego is, and lets it arrive, i.e. drops it, at that route's end. True once the ego is
+        on a normal edge of ``edges`` with SUMO's remaining route ``edges``' remainder from
+        there (set here if it was not); False on an internal lane, off ``edges``, or where SUMO
+        refused the route (the caller checks again after the next step)."""
         road = libsumo.vehicle.getRoadID(EGO_ID)
-        if not road or road.startswith(":") or road not in edges:
-            return
-        if len(libsumo.vehicle.getRoute(EGO_ID)) - libsumo.vehicle.getRouteIndex(EGO_ID) > 1:
-            return
+        if not road or road.startswith(":"):
+            return False
+        index = libsumo.vehicle.getRouteIndex(EGO_ID)
+        current = list(libsumo.vehicle.getRoute(EGO_ID)[index:])
+        if road not in edges:
+            # Off the route (a controller that turned the wrong way): SUMO's route ends with
+            # this edge, so aim it back at the route's last edge (where one leads there).
+            if len(current) <= 1:
+                with contextlib.suppress(libsumo.TraCIException):
+                    libsumo.vehicle.changeTarget(EGO_ID, edges[-1])
+            return False
         rest = list(edges[list(edges).index(road) :])
-        if len(rest) > 1:
-            try:
-                libsumo.vehicle.setRoute(EGO_ID, rest)
-            except libsumo.TraCIException:
-                # SUMO refuses where its idea of the current edge is not the route's (seen once
-                # on bologna/acosta: "current edge '58[1]' not found in new route"); the ego
-                # keeps its one-edge route, the next placement retries.
-                return
+        if current == rest[: len(current)] and (len(current) > 1 or len(rest) == 1):
+            return True  # SUMO still follows the route (a loop's later lap: its own remainder)
+        try:
+            libsumo.vehicle.setRoute(EGO_ID, rest)
+        except libsumo.TraCIException:
+            # SUMO refuses where its idea of the current edge is not the route's (seen once
+            # on bologna/acosta: "current edge '58[1]' not found in new route"); the ego keeps
+            # its route, the next check retries.
+            return False
+        return True
 
     def place_ego_on_lane(self, lane_id: str, front_pos: float, speed: float) -> bool:
         """Put the ego on lane ``lane_id`` (its centre) with its front bumper at ``front_pos``
