@@ -483,3 +483,24 @@ def test_an_ego_that_leaves_its_route_stays_in_the_simulation() -> None:
         env.close()
     assert record["termination"] == "time_limit", record
     assert trace is not None and len(trace) == 600
+
+
+def test_a_wrong_turn_ends_the_episode_left_route(env_factory) -> None:
+    """On the builtin town, the route ``-6#0`` -> ``7#0`` turns right at ``n10``; a
+    controller that holds its course goes straight on into ``-1#0``, a lane off its route: the
+    episode ends ``left_route`` one second later (route progress stops counting at the
+    junction; it used to run on, its progress measured on the nearest route lane), neither a
+    collision nor off the road. The shielded tracker takes the turn and reaches the route's
+    end."""
+    from drl_safety.controllers.constant import ConstantController
+
+    env = env_factory(
+        "town", ego_route=["-6#0", "7#0"], ego_start_pos_m=40.0, ego_speed=8.0, max_steps=300
+    )
+    record, trace = run_episode(env, ConstantController(0.0, 0.0), seed=0, trace=True)
+    assert record["termination"] == "left_route", record
+    assert record["collision"] == 0 and record["off_road"] == 0
+    assert 40.0 < record["distance_m"] < 70.0  # to about the junction (-6#0 is 96 m long)
+    assert trace is not None and trace["x_m"].iloc[-1] < 95.0  # west of n10, on -1#0
+    record, _ = run_episode(env, make_controller("tracking+shield"), seed=0)
+    assert record["termination"] == "end_of_road", record

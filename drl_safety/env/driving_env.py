@@ -69,6 +69,11 @@ from drl_safety.world.vehicle import (
     lateral_accel_limit,
 )
 
+#: An episode ends ``left_route`` once the ego has been this long on a lane off its route [s].
+LEFT_ROUTE_S = 1.0
+#: How far beyond its nearest route lane's edge the ego's centre must be before the lanes off
+#: the route are searched [m].
+OFF_ROUTE_MARGIN_M = 0.5
 CONTACT_CHECK_M = 1.0  # exact footprint test for pairs closer than this (parallel estimate) [m]
 #: A collision SUMO reports for our ego counts only with the footprints this close [m]
 #: (:meth:`SumoDrivingEnv._sumo_contact`).
@@ -150,6 +155,7 @@ class StepFrame(NamedTuple):
     ttc_s: float  # min time-to-collision [s]
     collided: bool
     stall_steps: int  # the stall clock if this step counts
+    left_route: bool  # the ego has been on a lane off its route for LEFT_ROUTE_S
     end_of_road: bool
     neighbours_obs: NDArray[np.float32] | None = None  # the ``neighbours`` key (16, 8)
     poses_obs: NDArray[np.float32] | None = None  # the ``neighbourPoses`` key (16, 4)
@@ -339,6 +345,7 @@ class SumoDrivingEnv(gym.Env[Obs, NDArray[np.float32]]):
         self._steps = 0
         self._distance = 0.0
         self._stall_steps = 0
+        self._off_route_steps = 0  # consecutive steps on a normal lane off the route
         self._steer_prev = self._steer_cmd = 0.0  # steering commands of the last two steps
         self._seg_hint = -1
         self._lane_point = None
@@ -500,6 +507,8 @@ class SumoDrivingEnv(gym.Env[Obs, NDArray[np.float32]]):
         if lp is None or self.config.ego_driver != "python":
             lp = self.lane_ref.locate(st.x, st.y, self._seg_hint)
         self._lane_point = None
+        off_route = self._off_route(st, lp)
+        self._off_route_steps = self._off_route_steps + 1 if off_route and not first else 0
         lp = self.lane_ref.reference(lp)
         self._seg_hint = lp.segment
         lane = self.road.lanes[lp.lane]
@@ -525,6 +534,7 @@ class SumoDrivingEnv(gym.Env[Obs, NDArray[np.float32]]):
             ttc_s=ttc,
             collided=collided,
             stall_steps=self._stall_steps + 1 if v_axis < 0.5 else 0,
+            left_route=self._off_route_steps * self.config.step_length >= LEFT_ROUTE_S - 1e-9,
             end_of_road=(
                 not self.route.closed
                 and self._coord is not None
@@ -924,8 +934,25 @@ class SumoDrivingEnv(gym.Env[Obs, NDArray[np.float32]]):
         gained = 0.0 if frame.first else frame.gained_m / self.config.step_length * REWARD_SCALE
         return {"progress": gained}
 
+    def _off_route(self, st: VehicleState, located: LanePoint) -> bool:
+        """Whether the ego's centre is on a normal lane that is not on its route (a wrong turn
+        at a junction: the route's lanes are elsewhere). Searched only where the nearest route
+        lane ``located`` is more than half a lane away (on the built-in roads only the highway's
+        on-ramp is off the routes)."""
+        near = self.road.lanes[located.lane]
+        if abs(located.lateral) <= 0.5 * near.width + OFF_ROUTE_MARGIN_M:
+            return False
+        q = self.road.project(st.x, st.y)
+        lane = self.road.lanes[q.lane]
+        return (
+            q.lane not in self.route.lanes
+            and not lane.internal
+            and abs(q.lateral) <= 0.5 * lane.width
+        )
+
     def _terminated(self, frame: StepFrame) -> str | None:
-        """Why the episode ends at this step (collision, off_road, backwards, stalled), or None."""
+        """Why the episode ends at this step (collision, off_road, left_route, backwards,
+        stalled), or None."""
         if frame.first:
             return None
         assert self.state is not None
@@ -934,6 +961,8 @@ class SumoDrivingEnv(gym.Env[Obs, NDArray[np.float32]]):
             return "collision"
         if not frame.on_road:
             return "off_road"
+        if frame.left_route:
+            return "left_route"
         if math.cos(frame.lane_err) < 0.0 and self.state.vx > 0.5:
             return "backwards"
         if timeout is not None and frame.stall_steps * self.config.step_length >= timeout - 1e-9:
