@@ -38,18 +38,12 @@ from drl_safety.world.geometry import rect_corners, rects_overlap_pairs
 FloatArray = NDArray[np.float64]
 
 
-def _along(path: FloatArray, ahead: FloatArray, q: float) -> tuple[float, float]:
-    """The point ``q`` metres along the path (points ``path`` at arc lengths ``ahead``),
-    continued straight beyond its ends."""
-    if q <= ahead[0]:
-        i = 0
-    elif q >= ahead[-1]:
-        i = len(ahead) - 2
-    else:
-        i = int(np.searchsorted(ahead, q)) - 1
-    a, b = path[i], path[i + 1]
+def _along(path: FloatArray, ahead: FloatArray, q: FloatArray) -> FloatArray:
+    """The points (N, 2) ``q`` metres along the path (points ``path`` at arc lengths
+    ``ahead``), continued straight beyond its ends."""
+    i = np.clip(np.searchsorted(ahead, q) - 1, 0, len(ahead) - 2)
     f = (q - ahead[i]) / (ahead[i + 1] - ahead[i])
-    return float(a[0] + f * (b[0] - a[0])), float(a[1] + f * (b[1] - a[1]))
+    return path[i] + f[:, None] * (path[i + 1] - path[i])
 
 
 def pursuit_poses(
@@ -77,10 +71,9 @@ def pursuit_poses(
     kappa_max = math.tan(max_wheel_angle_rad) / wheelbase_m
     rx, ry, psi = -rear_axle_m, 0.0, 0.0  # the rear axle, from the centre at t = 0
     ds = speed_mps * step_s
-    poses = np.empty((n_steps + 1, 3))
-    poses[0] = (0.0, 0.0, 0.0)
-    for k in range(1, n_steps + 1):
-        tx, ty = _along(path, ahead, (k - 1) * ds + lookahead_m)
+    targets = _along(path, ahead, ds * np.arange(n_steps, dtype=float) + lookahead_m).tolist()
+    out = [(0.0, 0.0, 0.0)]
+    for tx, ty in targets:
         c, s = math.cos(psi), math.sin(psi)
         lx = (tx - rx) * c + (ty - ry) * s
         ly = (ty - ry) * c - (tx - rx) * s
@@ -96,7 +89,8 @@ def pursuit_poses(
             rx += ds * c
             ry += ds * s
         psi += dpsi
-        poses[k] = (rx + rear_axle_m * math.cos(psi), ry + rear_axle_m * math.sin(psi), psi)
+        out.append((rx + rear_axle_m * math.cos(psi), ry + rear_axle_m * math.sin(psi), psi))
+    poses = np.array(out)
     return poses, ds * np.arange(n_steps + 1, dtype=float)
 
 
