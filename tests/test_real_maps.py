@@ -504,3 +504,29 @@ def test_a_wrong_turn_ends_the_episode_left_route(env_factory) -> None:
     assert trace is not None and trace["x_m"].iloc[-1] < 95.0  # west of n10, on -1#0
     record, _ = run_episode(env, make_controller("tracking+shield"), seed=0)
     assert record["termination"] == "end_of_road", record
+
+
+@pytest.mark.parametrize(
+    ("name", "seed"), [("adaptive+shield", 15), ("blend+shield", 5), ("tracking+shield", 19)]
+)
+def test_no_turn_steering_from_another_lane_than_the_routes(name: str, seed: int) -> None:
+    """``town_traffic``: in the left lane of ``8#0``, which does not continue along the route
+    (it turns right at ``n21``), the shielded ego had started its change right when the car
+    behind in the right lane made it unsafe; rule 3b then took over the steering along the
+    route's path, which lies in that lane, dropped the change and cut across: the ego stopped
+    straddling the line and the car behind hit it (seed 15 of ``adaptive+shield``, at fault;
+    rear-ended and side-swiped in the other two). Rule 3b now starts only from the route's
+    lane; before that the strategic change (rule 10) moves the car over when it is safe."""
+    from drl_safety.experiments.runner import make_env_for
+    from drl_safety.experiments.scenario import load_scenario
+
+    sc = load_scenario(Path(drl_safety.__file__).parents[1] / "scenarios" / "town_traffic.toml")
+    ctl = make_controller(name)
+    env = make_env_for(sc, ctl)
+    try:
+        record, _ = run_episode(env, ctl, seed=seed)
+    finally:
+        env.close()
+    assert record["collision"] == 0 and record["off_road"] == 0, record
+    assert record["termination"] == "time_limit", record
+    assert record["distance_m"] > 250.0, record

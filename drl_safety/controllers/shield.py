@@ -1494,6 +1494,7 @@ class Shield:
         self._curvatures: list[float] = []  # the last curvature fits (speed rule)
         self._lanes: LaneChoice | None = None  # this step's laneChoice key (None: no key)
         self._turn_steps = -1  # rule 3b: steps since the junction (-1: not steering)
+        self._frame_shift = 0  # this step's lanes from the reference lane to the occupied one
         self._path_speed = math.inf  # rule 3b's speed limit of this step [m/s]
         self._a_lat_model = 0.0  # rule 8: the lateral acceleration its yaw-lag model predicts
         self.signals.reset()
@@ -1644,6 +1645,7 @@ class Shield:
         )
         lanes = read_lane_choice(obs)
         k = round(ego.offset / ego.lane_width)
+        self._frame_shift = k  # lanes from the reference lane to the occupied one
         if k == 0:
             return ego, others, lanes
         shift = k * ego.lane_width
@@ -1956,7 +1958,13 @@ class Shield:
         self._path_speed = math.inf
         dist, radius = (float(v) for v in np.asarray(raw_turn, dtype=float).ravel()[:2])
         reach = max(cfg.turn_steer_ahead_min_m, cfg.turn_steer_ahead_s * ego.v_long)
-        if radius < cfg.turn_steer_radius_m and dist <= reach:
+        start = radius < cfg.turn_steer_radius_m and dist <= reach
+        if start and self._frame_shift != 0 and self._turn_steps < 0 and dist > 0.0:
+            # Not yet in the route's lane: the strategic change (rule 10) comes first; steering
+            # along the route's path from here would cut across the lane between (found on
+            # the town: into the car behind there, which the lane-change abort had seen).
+            start = False
+        if start:
             self._turn_steps = 0
         elif self._turn_steps >= 0:
             self._turn_steps += 1
