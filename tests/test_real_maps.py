@@ -530,3 +530,26 @@ def test_no_turn_steering_from_another_lane_than_the_routes(name: str, seed: int
     assert record["collision"] == 0 and record["off_road"] == 0, record
     assert record["termination"] == "time_limit", record
     assert record["distance_m"] > 250.0, record
+
+
+@pytest.mark.parametrize(("name", "seed"), [("adaptive+shield", 16), ("blend+shield", 12)])
+def test_the_strategic_change_needs_room_for_the_car_not_for_a_lane(name: str, seed: int) -> None:
+    """``town_traffic``: stopped at the end of a lane that does not continue, before a
+    junction, the shielded ego waited the rest of the episode (47 s and 27 s) with the route's
+    lane beside it empty: the rangefinders' right edge, bent by the junction's corner ahead
+    (a fitted curvature of -0.047 1/m on a straight), left 2.84 m beyond the line where a lane
+    needs 2.88 m (0.9 lane widths). Where the map says the lane is there, the strategic change
+    needs only room for the car (its width and the edge margins)."""
+    from drl_safety.experiments.runner import make_env_for
+    from drl_safety.experiments.scenario import load_scenario
+
+    sc = load_scenario(Path(drl_safety.__file__).parents[1] / "scenarios" / "town_traffic.toml")
+    ctl = make_controller(name)
+    env = make_env_for(sc, ctl)
+    try:
+        record, _ = run_episode(env, ctl, seed=seed)
+    finally:
+        env.close()
+    assert record["collision"] == 0 and record["off_road"] == 0, record
+    assert record["standstill_s"] < 5.0, record
+    assert record["distance_m"] > 250.0, record

@@ -2361,15 +2361,18 @@ class Shield:
             return False
         return self._room_for_lane(ego, edges, side)
 
-    def _room_for_lane(self, ego: EgoState, edges: RoadEdges, side: int) -> bool:
-        """The rangefinders see room for a lane of ``laneWidth`` beside the ego's on ``side``."""
+    def _room_for_lane(
+        self, ego: EgoState, edges: RoadEdges, side: int, *, car_only: bool = False
+    ) -> bool:
+        """The rangefinders see room for a lane of ``laneWidth`` beside the ego's on ``side``
+        (``car_only``: room for the car and the edge margins, where the map says a lane is
+        there)."""
         if not edges.measured:
             return False
         room = edges.left if side > 0 else edges.right
         beyond = room - (0.5 * ego.lane_width - side * ego.offset)
-        return beyond >= max(
-            0.9 * ego.lane_width, self.limits.width_m + 2 * self.cfg.road_edge_margin_m
-        )
+        need = self.limits.width_m + 2 * self.cfg.road_edge_margin_m
+        return beyond >= (need if car_only else max(0.9 * ego.lane_width, need))
 
     def _lane_cars(
         self, ego: EgoState, others: Sequence[Other], k: int
@@ -2439,7 +2442,23 @@ class Shield:
         lanes = self._lanes
         best, best_incentive = 0, -math.inf
         for side in (1, -1):
-            if not self.lane_exists(ego, edges, side) or not self.lane_safe(ego, others, side):
+            # Out of a lane that does not continue, into one the map says is there and does:
+            # room for the car is enough (found on the town: waiting at a lane's end before a
+            # junction, the rangefinders' edge, bent by the corner ahead, left 2.84 m of the
+            # 2.88 a lane needs, and the ego waited for ever).
+            must = (
+                lanes is not None
+                and not lanes.in_junction
+                and not lanes.continues(0)
+                and lanes.exists(side)
+                and lanes.continues(side)
+            )
+            exists = (
+                self._room_for_lane(ego, edges, side, car_only=True)
+                if must
+                else self.lane_exists(ego, edges, side)
+            )
+            if not exists or not self.lane_safe(ego, others, side):
                 continue
             if lanes is not None and not lanes.continues(side):
                 continue
