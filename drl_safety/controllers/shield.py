@@ -72,7 +72,9 @@ action for exactly one step, with no delay and no brake lag (``world/vehicle.py`
    paths are 4-6 m; the lane tracker reacts only once the heading error builds and swings 2 m
    wide, and a DDPG policy trained on circuits steers against the tracker (the blend's
    steering saturates at 0.7). On the built-in maps no route has such a turn (``turnAhead``'s
-   radius is 200 m everywhere), so nothing changes there.
+   radius is 200 m everywhere), so nothing changes there. It starts only from the route's
+   own lane (where the ego is still in another, rule 10's strategic change comes first: from
+   the lane beside, the path steering cut across into the car behind there, on the town).
 4. **Speed in curves** (rule 5 in the flags): where the fitted road curvature has kept its sign
    for ``curvature_steps`` (5) steps, the speed is capped at
    ``sqrt(curve_lat_accel_fraction a_lat_max / |kappa|)`` (80 % of the cornering limit, the
@@ -103,7 +105,9 @@ action for exactly one step, with no delay and no brake lag (``world/vehicle.py`
    there as well, never inside a junction (a change in progress there is dropped); a lane that
    does not continue along the route is never picked; from a lane that does not continue, a
    change to one that does starts as soon as it is safe (RSS and MOBIL's safety criterion,
-   any incentive: SUMO's strategic change). A lane line with road beyond it that is no lane
+   any incentive: SUMO's strategic change; the rangefinders need only see room for the car
+   there, the map having the lane). An aborted change of a standing car is dropped (it cannot
+   steer back) and the choice made afresh. A lane line with road beyond it that is no lane
    of the ego's edge (the opposite carriageway) is not crossed (rule 2b).
 
 6. **Traffic lights** (:mod:`drl_safety.controllers.signals`, from the ``signalDistance`` and
