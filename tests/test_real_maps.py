@@ -8,6 +8,7 @@ from pathlib import Path
 
 import gymnasium as gym
 import numpy as np
+import pandas as pd
 import pytest
 import shapely
 from gymnasium.utils.env_checker import check_env
@@ -443,6 +444,22 @@ def test_a_tight_turn_waits_for_the_oncoming_car_its_swing_would_reach(
         assert record["ego_at_fault"] == 1, record
 
 
+def _town_episode(name: str, seed: int) -> tuple[dict, pd.DataFrame]:
+    """One episode of ``scenarios/town_traffic.toml`` (the builtin town) with ``name``."""
+    from drl_safety.experiments.runner import make_env_for
+    from drl_safety.experiments.scenario import load_scenario
+
+    sc = load_scenario(Path(drl_safety.__file__).parents[1] / "scenarios" / "town_traffic.toml")
+    ctl = make_controller(name)
+    env = make_env_for(sc, ctl)
+    try:
+        record, trace = run_episode(env, ctl, seed=seed, trace=True)
+    finally:
+        env.close()
+    assert trace is not None
+    return record, trace
+
+
 def test_the_town_scenario_does_not_freeze_after_an_aborted_lane_change() -> None:
     """``scenarios/town_traffic.toml`` (the builtin ``town``, random starts, generated traffic)
     seed 1: the tracker, shielded, comes out of the middle junction into the left lane of
@@ -450,16 +467,7 @@ def test_the_town_scenario_does_not_freeze_after_an_aborted_lane_change() -> Non
     the way) and, stopped at the lane's end, it used to wait for ever, the abort unable to
     steer a standing car back (30 s standing, 94 m in 60 s). Now the aborted change is dropped
     when the car stands and the strategic change starts again once it is safe."""
-    from drl_safety.experiments.runner import make_env_for
-    from drl_safety.experiments.scenario import load_scenario
-
-    sc = load_scenario(Path(drl_safety.__file__).parents[1] / "scenarios" / "town_traffic.toml")
-    ctl = make_controller("tracking+shield")
-    env = make_env_for(sc, ctl)
-    try:
-        record, _ = run_episode(env, ctl, seed=1)
-    finally:
-        env.close()
+    record, _ = _town_episode("tracking+shield", 1)
     assert record["collision"] == 0 and record["off_road"] == 0, record
     assert record["standstill_s"] < 10.0, record
     assert record["distance_m"] > 200.0, record
@@ -471,16 +479,7 @@ def test_an_ego_that_leaves_its_route_stays_in_the_simulation() -> None:
     route the ego ``-6#0 -1#0``, off its route; SUMO used to drop it at that route's end (the
     batch row crashed, "Vehicle 'ego' is not known"). Off the route, the ego's SUMO route is
     aimed back at the route's last edge, so the episode runs to its time limit."""
-    from drl_safety.experiments.runner import make_env_for
-    from drl_safety.experiments.scenario import load_scenario
-
-    sc = load_scenario(Path(drl_safety.__file__).parents[1] / "scenarios" / "town_traffic.toml")
-    ctl = make_controller("ddpg+sumo-safe-speed")
-    env = make_env_for(sc, ctl)
-    try:
-        record, trace = run_episode(env, ctl, seed=5, trace=True)
-    finally:
-        env.close()
+    record, trace = _town_episode("ddpg+sumo-safe-speed", 5)
     assert record["termination"] == "time_limit", record
     assert trace is not None and len(trace) == 600
 
@@ -517,16 +516,7 @@ def test_no_turn_steering_from_another_lane_than_the_routes(name: str, seed: int
     straddling the line and the car behind hit it (seed 15 of ``adaptive+shield``, at fault;
     rear-ended and side-swiped in the other two). Rule 3b now starts only from the route's
     lane; before that the strategic change (rule 10) moves the car over when it is safe."""
-    from drl_safety.experiments.runner import make_env_for
-    from drl_safety.experiments.scenario import load_scenario
-
-    sc = load_scenario(Path(drl_safety.__file__).parents[1] / "scenarios" / "town_traffic.toml")
-    ctl = make_controller(name)
-    env = make_env_for(sc, ctl)
-    try:
-        record, _ = run_episode(env, ctl, seed=seed)
-    finally:
-        env.close()
+    record, _ = _town_episode(name, seed)
     assert record["collision"] == 0 and record["off_road"] == 0, record
     assert record["termination"] == "time_limit", record
     assert record["distance_m"] > 250.0, record
@@ -540,16 +530,7 @@ def test_the_strategic_change_needs_room_for_the_car_not_for_a_lane(name: str, s
     (a fitted curvature of -0.047 1/m on a straight), left 2.84 m beyond the line where a lane
     needs 2.88 m (0.9 lane widths). Where the map says the lane is there, the strategic change
     needs only room for the car (its width and the edge margins)."""
-    from drl_safety.experiments.runner import make_env_for
-    from drl_safety.experiments.scenario import load_scenario
-
-    sc = load_scenario(Path(drl_safety.__file__).parents[1] / "scenarios" / "town_traffic.toml")
-    ctl = make_controller(name)
-    env = make_env_for(sc, ctl)
-    try:
-        record, _ = run_episode(env, ctl, seed=seed)
-    finally:
-        env.close()
+    record, _ = _town_episode(name, seed)
     assert record["collision"] == 0 and record["off_road"] == 0, record
     assert record["standstill_s"] < 5.0, record
     assert record["distance_m"] > 250.0, record
