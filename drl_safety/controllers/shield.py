@@ -1670,9 +1670,22 @@ class Shield:
             return None
         room = 0.0 if self._leaving_ending_lane() else self.cfg.lane_end_room_m
         stop_m = dist - 0.5 * self.limits.length_m - self.cfg.stop_margin_m - room
+        return self._standing_bound(stop_m, ego, self.b_min_ego)
+
+    def _standing_bound(
+        self, gap_m: float, ego: EgoState, b_mps2: float, b_front_mps2: float | None = None
+    ) -> float | None:
+        """The acceleration command bound for a standing obstacle ``gap_m`` ahead (RSS with
+        ``b_mps2`` as the ego's braking, harder up to full brake only where it must); None
+        where full throttle for the response time stays safe. ``b_front_mps2`` (default
+        ``b_mps2``) is the front car's braking in RSS's proper response: for a standing
+        obstacle it matters only where the ego must brake harder than it
+        (:func:`drl_safety.rss.proper_braking`'s second condition, conservative there)."""
         a_cap = self._a_cap(ego)
-        b = self.b_min_ego
-        a = rss.acceleration_bound(max(stop_m, 0.0), ego.v_long, 0.0, self.rho_s, a_cap, b, b)
+        b_front = b_mps2 if b_front_mps2 is None else b_front_mps2
+        a = rss.acceleration_bound(
+            max(gap_m, 0.0), ego.v_long, 0.0, self.rho_s, a_cap, b_mps2, b_front
+        )
         return None if a >= a_cap else self.command_for_accel(a, ego)
 
     def _lane_end_distance(self, obs: Mapping[str, np.ndarray]) -> float | None:
@@ -1982,10 +1995,7 @@ class Shield:
         else:
             return None
         path = np.asarray(raw_path, dtype=float).reshape(-1, 2)
-        look = min(
-            max(cfg.pursuit_lookahead_s * ego.v_long, cfg.pursuit_lookahead_min_m),
-            cfg.pursuit_lookahead_max_m,
-        )
+        look = self._pursuit_lookahead(ego.v_long)
         ahead = np.asarray(PATH_AHEAD_M[: len(path)], dtype=float)
         px = float(np.interp(look, ahead, path[:, 0]))
         py = float(np.interp(look, ahead, path[:, 1]))
@@ -2017,10 +2027,7 @@ class Shield:
         v = max(ego.v_long, cfg.sweep_creep_speed_mps)
         n = max(1, math.ceil(cfg.sweep_horizon_s / self.step_length_s - 1e-9))
         path = np.asarray(raw_path, dtype=float).reshape(-1, 2)
-        look = min(
-            max(cfg.pursuit_lookahead_s * v, cfg.pursuit_lookahead_min_m),
-            cfg.pursuit_lookahead_max_m,
-        )
+        look = self._pursuit_lookahead(v)
         lim = self.limits
         poses, travelled = pursuit_poses(
             path,
@@ -2053,16 +2060,16 @@ class Shield:
         to_junction = float(np.asarray(raw_turn).ravel()[0]) if raw_turn is not None else 0.0
         if to_junction > 0.0:  # not yet in the junction: wait before it, blocking no one
             room = min(room, max(0.0, to_junction - 0.5 * lim.length_m - cfg.sweep_margin_m))
-        a = rss.acceleration_bound(
-            room,
-            max(0.0, ego.v_long),
-            0.0,
-            self.rho_s,
-            self._a_cap(ego),
-            self.b_min_ego,
-            self.cfg.b_max_other_min_mps2,
+        return self._standing_bound(room, ego, self.b_min_ego, self.cfg.b_max_other_min_mps2)
+
+    def _pursuit_lookahead(self, speed_mps: float) -> float:
+        """Rule 3b's look-ahead distance along the path [m]: ``pursuit_lookahead_s`` of
+        ``speed_mps``, clipped to the configured min and max."""
+        cfg = self.cfg
+        return min(
+            max(cfg.pursuit_lookahead_s * speed_mps, cfg.pursuit_lookahead_min_m),
+            cfg.pursuit_lookahead_max_m,
         )
-        return self.command_for_accel(max(a, -self.limits.max_decel_mps2), ego)
 
     def _path_speed_limit(
         self, path: NDArray[np.float64], ahead: NDArray[np.float64], look: float
@@ -2091,12 +2098,7 @@ class Shield:
         stop_m = self.signals.stop_distance(obs, ego.v_long)
         if stop_m is None:
             return None
-        a_cap = self._a_cap(ego)
-        decel = self.signals.comfort_decel_mps2
-        a = rss.acceleration_bound(
-            max(stop_m, 0.0), ego.v_long, 0.0, self.rho_s, a_cap, decel, decel
-        )
-        return None if a >= a_cap else self.command_for_accel(a, ego)
+        return self._standing_bound(stop_m, ego, self.signals.comfort_decel_mps2)
 
     def _keep_right_bound(self, ego: EgoState, others: Sequence[Other]) -> float | None:
         """Rule 7: the acceleration command bound that keeps the ego from passing a slower car

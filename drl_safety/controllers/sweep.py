@@ -11,9 +11,11 @@ footprint is extrapolated along its heading at its speed (``neighbourPoses``, th
 view). A predicted pose of the ego conflicts with a vehicle when the ego's footprint there,
 widened by a margin, overlaps the rectangle that vehicle's footprint sweeps while the ego may
 be there: from half to twice the predicted time, plus a slack (the ego may go slower or
-faster than predicted; :func:`first_conflict`). The ego then stops before the first
-conflicting pose (a standing obstacle there, braked for with RSS's response), and goes when
-the others have passed: it waits for the oncoming car instead of swinging into it.
+faster than predicted); other vehicles may also speed up (to the lane's limit). The ego then
+stops at the last pose before the first conflicting one where it could stand to the end of
+the horizon (:func:`stop_pose`; the shield brakes for it as for a standing obstacle, with
+RSS's response), and goes when the others have passed: it waits for the oncoming car instead
+of swinging into it.
 
 Vehicles heading the ego's way (within ``same_direction_rad``) are left to the other rules: a
 leader to rule 1, a car alongside to rule 2, a follower is responsible for its own gap.
@@ -194,7 +196,7 @@ def stop_pose(
     k = int(idx[0]) + 1  # first conflicting pose
     if k == 1:
         return 0
-    end = np.full(k - 1, times_s[-1] * time_factor + slack_s)
+    end = np.full(k - 1, t_end)
     standing = _hits(poses[1:k], o, t0[: k - 1], end, half_ego, accel_mps2, speed_cap_mps)
     free = np.flatnonzero(~standing)
     return int(free[-1]) + 1 if free.size else 0
