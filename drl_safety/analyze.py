@@ -27,6 +27,9 @@ from drl_safety.experiments.batch import DEFAULT_TIMEOUT_S, make_pool, run_batch
 from drl_safety.experiments.scenario import load_scenarios
 from drl_safety.io import atomic_write_text, write_frame_atomic
 
+#: The references the others are compared with: SUMO's driver in its own car and in ours.
+DEFAULT_BASELINES = ("sumo", "sumo-ego-accel")
+
 
 def build_parser() -> argparse.ArgumentParser:
     """Command-line parser."""
@@ -61,9 +64,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--backend", choices=("local", "ray"), default="local")
     p.add_argument(
         "--baseline",
-        default="sumo",
+        action="append",
+        default=None,
         help="controller the others are compared with per scenario (against_NAME.md/.csv;"
-        " skipped when the results have none of its episodes)",
+        " skipped when the results have none of its episodes); repeat for several "
+        f"(default: {', '.join(DEFAULT_BASELINES)})",
     )
     p.add_argument("--no-progress", action="store_true")
     return p
@@ -85,7 +90,9 @@ def run_sweep(args: argparse.Namespace) -> None:
         run_batch(jobs, args.results, pool, progress=not args.no_progress)
 
 
-def analyze(results_csv: Path, out: Path, baseline: str = "sumo") -> list[Path]:
+def analyze(
+    results_csv: Path, out: Path, baselines: Sequence[str] = DEFAULT_BASELINES
+) -> list[Path]:
     """Write the summary files and plots of ``results_csv`` into ``out``; return their paths."""
     results = analysis.load_results(results_csv)
     summary = analysis.summarize(results)
@@ -98,7 +105,8 @@ def analyze(results_csv: Path, out: Path, baseline: str = "sumo") -> list[Path]:
     written.append(analysis.plot_collision_rates(summary, out / "collision_rate.png"))
     pooled = analysis.pooled_by_controller(results)
     written.append(analysis.plot_speed_safety(pooled, out / "speed_safety.png"))
-    written += write_baseline(results, out, baseline)
+    for baseline in baselines:
+        written += write_baseline(results, out, baseline)
     sweep = pooled[pooled["controller"].str.startswith(analysis.SWEEP_PREFIX)]
     if not sweep.empty:
         sweep = sweep.assign(
@@ -141,7 +149,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             run_sweep(args)
         if not args.results.is_file():
             raise ConfigError(str(args.results), "<file>", str(args.results), "no such file")
-        written = analyze(args.results, out, args.baseline)
+        written = analyze(args.results, out, args.baseline or DEFAULT_BASELINES)
     except DrlSafetyError as err:
         print(f"error: {err}", file=sys.stderr)
         return 2

@@ -29,7 +29,7 @@ from drl_safety.env.driving_env import SumoDrivingEnv
 from drl_safety.env.render import EpisodeRecorder, check_video_path
 from drl_safety.errors import DrlSafetyError
 from drl_safety.experiments.metrics import METRIC_FIELDS
-from drl_safety.experiments.runner import run_episode
+from drl_safety.experiments.runner import run_episode, sumo_driver_options
 from drl_safety.io import write_frame_atomic
 
 #: Columns of the summary printed per episode.
@@ -183,7 +183,7 @@ def evaluate(args: argparse.Namespace) -> pd.DataFrame:
         sumo_args=("-a", ",".join(str(a) for a in args.additional)) if args.additional else (),
         ego_speed=args.ego_speed,
         max_steps=args.max_steps,
-        ego_driver="sumo" if getattr(controller, "requires_sumo_driver", False) else "python",
+        **sumo_driver_options(controller),
     )
     rows: list[dict[str, Any]] = []
     with _backend(args):

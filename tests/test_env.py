@@ -259,6 +259,45 @@ def test_sumo_driver_cruises_at_the_limit_whatever_the_seed(
     assert np.mean(speeds[-50:]) > 24.5
 
 
+def test_sumo_driver_with_our_cars_acceleration(env_factory) -> None:
+    """``sumo_accel="ego"``: SUMO's driver gets, every step, what our car gives at full
+    throttle. From 18 m/s on the empty 25 m/s straight (our gearbox in 4th, about 1.3-1.0
+    m/s^2 over these speeds) it gains at most what full throttle gives our car in the same time,
+    and far less than with its vType's 2.6 m/s^2; the gear it reports follows our gearbox."""
+    from drl_safety.world.vehicle import VehicleModel
+
+    gains = {}
+    for accel in ("vtype", "ego"):
+        env = env_factory(
+            "straight_3lane", ego_speed=18.0, ego_lane=1, ego_driver="sumo", sumo_accel=accel
+        )
+        _, info = env.reset(seed=0)
+        start, gears = info["speed_mps"], []
+        for _ in range(30):
+            _, _, term, trunc, info = env.step(np.zeros(2, np.float32))
+            gears.append(env.state.gear)
+            assert not (term or trunc)
+        gains[accel] = info["speed_mps"] - start
+        env.close()
+    model = VehicleModel()
+    car = model.reset(0.0, 0.0, 0.0, 18.0)
+    for _ in range(30):
+        model.step(car, 0.0, 1.0, 0.1)
+    assert gains["vtype"] > 4.0  # 2.6 m/s^2 less SUMO's dawdling, over 3 s
+    assert 0.5 * (car.vx - 18.0) < gains["ego"] <= car.vx - 18.0 + 0.05
+    assert gains["ego"] < 0.6 * gains["vtype"]
+    assert gears == [4] * 30
+
+
+def test_sumo_accel_needs_sumo_driver() -> None:
+    from drl_safety.env.config import EnvConfig
+
+    with pytest.raises(ConfigError, match="sumo_accel"):
+        EnvConfig(net_file="straight_3lane", sumo_accel="ego")
+    with pytest.raises(ConfigError, match="sumo_accel"):
+        EnvConfig(net_file="straight_3lane", ego_driver="sumo", sumo_accel="fast")
+
+
 def test_async_vector_env_one_sumo_per_process() -> None:
     envs = gym.vector.AsyncVectorEnv(
         [lambda: gym.make(drl_safety.ENV_ID, net_file="train_circuit", ego_speed=10.0)] * 2

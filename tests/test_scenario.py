@@ -268,6 +268,21 @@ def test_the_adaptive_blend_gets_the_scenario_step_length(tmp_path: Path) -> Non
     assert str(scenario.source) in str(err.value)
 
 
+@pytest.mark.parametrize(
+    ("name", "driver", "accel"),
+    [("sumo", "sumo", "vtype"), ("sumo-ego-accel", "sumo", "ego"), ("tracking", "python", "vtype")],
+)
+def test_the_env_lets_sumo_drive_as_the_controller_asks(
+    tmp_path: Path, name: str, driver: str, accel: str
+) -> None:
+    scenario = load_scenario(write(tmp_path, BASE))
+    env = make_env_for(scenario, make_controller_for(scenario, name, policy_path=None))
+    try:
+        assert (env.config.ego_driver, env.config.sumo_accel) == (driver, accel)
+    finally:
+        env.close()
+
+
 def test_weights_must_sum_to_one(tmp_path: Path) -> None:
     path = write(tmp_path, BASE + "[controller]\nalpha = 0.5\nbeta = 0.3\ngamma = 0.3\n")
     err = expect_error(path, "controller.alpha+beta+gamma", "1.1")

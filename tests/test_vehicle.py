@@ -324,3 +324,32 @@ def test_copy_is_independent() -> None:
     model.step(state, 0.5, 0.5, DT)
     assert snapshot == model.reset(0.0, 0.0, 0.0, 10.0)
     assert dataclasses.astuple(snapshot) != dataclasses.astuple(state)
+
+
+def test_full_throttle_accel_matches_the_drivetrain_in_top_gear() -> None:
+    """At 25 m/s in gear 5 (2279.6 rpm): torque 185 + 0.7796 * 40 = 216.2 N m, at the tyres
+    216.2 * 0.8 * 3.7 * 0.9 / 0.31 = 1857.8 N, of which 1400 / (1400 + 4.152 / 0.31^2) =
+    0.9701 reaches the road (1802.2 N); drag 0.5 * 1.225 * 0.7 * 25^2 = 268.0 N, rolling
+    0.012 * 1400 * 9.81 = 164.8 N: (1802.2 - 268.0 - 164.8) / 1400 = 0.978 m/s^2. In gear 3 the
+    same speed gives more than twice that. The state is not touched."""
+    model = VehicleModel()
+    state = model.reset(0.0, 0.0, 0.0, 25.0)
+    assert state.gear == 5
+    before = dataclasses.astuple(state)
+    assert model.full_throttle_accel(state, 0.1) == pytest.approx(0.978, abs=0.005)
+    assert dataclasses.astuple(state) == before
+    third = model.reset(0.0, 0.0, 0.0, 25.0, gear=3)
+    assert third.gear == 3
+    assert model.full_throttle_accel(third, 0.1) > 2.0 * model.full_throttle_accel(state, 0.1)
+
+
+def test_road_gear_is_the_gearbox_shift_rule() -> None:
+    """Up above 6500 rpm, down below 2000 (road speed), hysteresis in between."""
+    model = VehicleModel()
+    assert model.road_gear(1, 25.0) == 2  # 9973 rpm in 1st, 5984 in 2nd
+    assert model.road_gear(3, 25.0) == 3  # 3989 rpm: stays
+    assert model.road_gear(5, 25.0) == 5  # 2280 rpm: stays
+    assert model.road_gear(5, 10.0) == 2  # 912 rpm in 5th ... 2394 in 2nd
+    assert model.road_gear(2, 0.0) == 1
+    with pytest.raises(ValueError, match="gear = 6"):
+        model.reset(0.0, 0.0, 0.0, 20.0, gear=6)

@@ -29,7 +29,16 @@ from drl_safety.controllers.shield import EgoLimits, Shield, ShieldConfig, Vehic
 from drl_safety.controllers.tracking import TrackingController, tracking_commands
 from drl_safety.errors import ConfigError
 
-BASE_CONTROLLER_NAMES = ("ddpg", "apf", "tracking", "apf+tracking", "blend", "adaptive", "sumo")
+BASE_CONTROLLER_NAMES = (
+    "ddpg",
+    "apf",
+    "tracking",
+    "apf+tracking",
+    "blend",
+    "adaptive",
+    "sumo",
+    "sumo-ego-accel",
+)
 
 #: Suffix of a shielded controller's name: ``blend+shield`` is ``blend`` inside the safety layer.
 SHIELD_SUFFIX = "+shield"
@@ -142,10 +151,10 @@ def make_controller(
     if name == "adaptive":
         part = _load_ddpg(policy_path) if learning is None else learning
         return AdaptiveBlend(part, blend, adaptive, apf, tracking, name="adaptive", step_s=step_s)
-    if name == "sumo":
+    if name in ("sumo", "sumo-ego-accel"):
         from drl_safety.controllers.sumo import SumoDriverController
 
-        driver: Controller = SumoDriverController()
+        driver: Controller = SumoDriverController("vtype" if name == "sumo" else "ego")
         return driver
     raise ConfigError(
         "make_controller",

@@ -38,6 +38,10 @@ REWARDS: tuple[str, ...] = typing.get_args(Reward)
 #: Who drives the ego: our vehicle model (the actions) or SUMO's own driver model.
 EgoDriver = Literal["python", "sumo"]
 
+#: The maximum acceleration of SUMO's driver (``ego_driver="sumo"``): its vType's, or our car's
+#: (:meth:`drl_safety.world.vehicle.VehicleModel.full_throttle_accel`, set on it every step).
+SumoAccel = Literal["vtype", "ego"]
+
 #: Which SUMO braking the ``neighbours`` observation's ``decel`` column reports: ``decel`` (what
 #: SUMO's own drivers assume of a leader) or ``emergencyDecel`` (the worst case).
 NeighbourDecel = Literal["decel", "emergencyDecel"]
@@ -113,6 +117,11 @@ class EnvConfig(Config):
     focus_deg: float = param(0.0, unit="deg", ge=-90.0, le=90.0, help="focus direction")
     vehicle: VehicleParams | None = param(None, help="ego vehicle model; None: the default")
     ego_driver: EgoDriver = param("python", help="python: the actions drive; sumo: SUMO does")
+    sumo_accel: SumoAccel = param(
+        "vtype",
+        help="SUMO's driver only: its maximum acceleration; vtype: its vType's (2.6 m/s^2); "
+        "ego: each step what our car gives at full throttle from its speed and gear",
+    )
     stall_timeout_s: float | None = param(
         None, unit="s", gt=0.0, help="terminate after this long below 0.5 m/s; None: never"
     )
@@ -137,6 +146,8 @@ class EnvConfig(Config):
     def check(self) -> None:
         if self.ego_speed_max is not None and self.ego_speed_max < self.ego_speed:
             raise self.fail("ego_speed_max", f"must be >= ego_speed ({self.ego_speed:g} m/s)")
+        if self.sumo_accel != "vtype" and self.ego_driver != "sumo":
+            raise self.fail("sumo_accel", "only SUMO's driver takes it (ego_driver = 'sumo')")
         self.sensors()  # a bad fan raises, named by this config's key
         for arg in self.sumo_args:
             if arg.split("=")[0] in _OWN_SUMO_OPTIONS:
@@ -174,4 +185,4 @@ class EnvConfig(Config):
         return cls.from_dict({**config.__dict__, **overrides}, source)
 
 
-__all__ = ["REWARDS", "EgoDriver", "EnvConfig", "NeighbourDecel", "Reward"]
+__all__ = ["REWARDS", "EgoDriver", "EnvConfig", "NeighbourDecel", "Reward", "SumoAccel"]

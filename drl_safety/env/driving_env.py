@@ -352,6 +352,7 @@ class SumoDrivingEnv(gym.Env[Obs, NDArray[np.float32]]):
         self._history.clear()
         lp = self.lane_ref.project(self.state.x, self.state.y)
         self._coord = self.road.route_coordinate(self.route, lp.lane, lp.s)
+        self._set_sumo_accel()
         self.sim.step()
         inserted = self._traffic_gen.drop_uninserted(self.sim) if self._traffic_gen else 0
         frame = self._measure(first=True)
@@ -477,6 +478,7 @@ class SumoDrivingEnv(gym.Env[Obs, NDArray[np.float32]]):
         if self._traffic_gen is not None:
             self._traffic_gen.step(self.sim, self.np_random, cfg.step_length)
         assert self.state is not None
+        self._set_sumo_accel()
         if cfg.ego_driver == "python":
             st = self.state
             self.model.step(st, steer, accel, cfg.step_length)
@@ -490,6 +492,13 @@ class SumoDrivingEnv(gym.Env[Obs, NDArray[np.float32]]):
         if self._route_check:
             self._route_check = not self.sim.keep_ego_route(self._sumo_route)
         self._steps += 1
+
+    def _set_sumo_accel(self) -> None:
+        """With ``sumo_accel="ego"``: give SUMO's driver our car's acceleration for this step."""
+        if self.config.sumo_accel == "ego":
+            assert self.state is not None
+            accel = self.model.full_throttle_accel(self.state, self.config.step_length)
+            self.sim.set_ego_accel(accel)
 
     def _measure(self, first: bool) -> StepFrame:
         """Read the stepped world once: neighbours, the lane, route progress, gaps and TTC.
@@ -1028,7 +1037,10 @@ class SumoDrivingEnv(gym.Env[Obs, NDArray[np.float32]]):
         st.ax = (speed - st.vx) / dt
         st.r = wrap_angle(h - st.psi) / dt
         st.x, st.y, st.psi, st.vx, st.vy = x, y, h, speed, 0.0
-        fresh = self.model.reset(x, y, h, speed)  # drivetrain consistent with the speed
+        # drivetrain consistent with the speed; with our car's acceleration, in the gear our
+        # gearbox would be in along SUMO's speeds (its acceleration depends on it)
+        gear = self.model.road_gear(st.gear, speed) if self.config.sumo_accel == "ego" else None
+        fresh = self.model.reset(x, y, h, speed, gear=gear)
         st.wheel_speeds, st.rpm, st.gear = fresh.wheel_speeds, fresh.rpm, fresh.gear
 
     def _interactions(

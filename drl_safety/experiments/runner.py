@@ -173,9 +173,17 @@ def make_env_for(scenario: Scenario, controller: Controller) -> SumoDrivingEnv:
         events=scenario.make_events(),
         step_length=scenario.step_length_s,
         max_steps=scenario.max_steps,
-        ego_driver="sumo" if getattr(controller, "requires_sumo_driver", False) else "python",
+        **sumo_driver_options(controller),
         sumo_args=lane_change_args(scenario.lane_change_duration_s),
     )
+
+
+def sumo_driver_options(controller: Controller) -> dict[str, Any]:
+    """The env options a controller asks for: ``ego_driver="sumo"`` (and whose acceleration,
+    ``sumo_accel``) where SUMO drives the ego (``requires_sumo_driver``), else none."""
+    if not getattr(controller, "requires_sumo_driver", False):
+        return {"ego_driver": "python"}
+    return {"ego_driver": "sumo", "sumo_accel": getattr(controller, "sumo_accel", "vtype")}
 
 
 def lane_change_args(duration_s: float) -> tuple[str, ...]:

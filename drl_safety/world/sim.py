@@ -609,6 +609,11 @@ class Sim:
         """Change speed linearly to ``speed`` [m/s] over ``duration_s`` [s]."""
         libsumo.vehicle.slowDown(veh_id, speed, duration_s)
 
+    def set_ego_accel(self, accel: float) -> None:
+        """Set the SUMO-driven ego's maximum acceleration [m/s^2] for its next steps (floored
+        at 0: SUMO takes no negative value; where drag exceeds the drive the car only coasts)."""
+        libsumo.vehicle.setAccel(EGO_ID, max(accel, 0.0))
+
     def set_decel(self, veh_id: str, decel: float) -> None:
         """Set a vehicle's maximum comfortable deceleration [m/s^2]."""
         libsumo.vehicle.setDecel(veh_id, decel)

@@ -373,11 +373,13 @@ class VehicleModel:
             )
         return n
 
-    def reset(self, x: float, y: float, psi: float, speed: float) -> VehicleState:
+    def reset(
+        self, x: float, y: float, psi: float, speed: float, gear: int | None = None
+    ) -> VehicleState:
         """State driving straight along heading `psi` [rad] at `speed` [m/s] from (x, y) [m].
 
-        The gear is the highest one whose rpm at this speed is at least `downshift_rpm` (gear 1
-        below that); all wheels roll at speed / wheel_radius.
+        The gear is `gear` (1-based) if given, else the highest one whose rpm at this speed is
+        at least `downshift_rpm` (gear 1 below that); all wheels roll at speed / wheel_radius.
         """
         for name, value in (("x", x), ("y", y), ("psi", psi), ("speed", speed)):
             if not math.isfinite(value):
@@ -385,10 +387,14 @@ class VehicleModel:
         if speed < 0.0:
             raise ValueError(f"speed = {speed!r} m/s must be >= 0 (no reverse driving)")
         omega = speed * self._inv_r  # [rad/s]
-        gear = 1
-        for i, consts in enumerate(self._gear_consts):
-            if omega * consts[0] >= self._down:
-                gear = i + 1
+        if gear is not None:
+            if not 1 <= gear <= len(self._gear_consts):
+                raise ValueError(f"gear = {gear!r} must be 1 .. {len(self._gear_consts)}")
+        else:
+            gear = 1
+            for i, consts in enumerate(self._gear_consts):
+                if omega * consts[0] >= self._down:
+                    gear = i + 1
         rpm = min(max(omega * self._gear_consts[gear - 1][0], self._idle), self._redline)
         return VehicleState(
             float(x),
@@ -402,6 +408,32 @@ class VehicleModel:
             rpm,
             gear,
         )
+
+    def road_gear(self, gear: int, vx: float) -> int:
+        """The gear the automatic gearbox is in at forward speed ``vx`` [m/s] coming from
+        ``gear`` (1-based): the shift rule of `step` (road-speed rpm above ``upshift_rpm``: up,
+        below ``downshift_rpm``: down), applied until it holds."""
+        gi = min(max(int(gear), 1), self._top + 1) - 1
+        omega = vx * self._inv_r if vx > 0.0 else 0.0
+        for _ in range(self._top + 1):
+            rpm = omega * self._gear_consts[gi][0]
+            if rpm > self._up and gi < self._top:
+                gi += 1
+            elif rpm < self._down and gi > 0:
+                gi -= 1
+            else:
+                break
+        return gi + 1
+
+    def full_throttle_accel(self, state: VehicleState, dt: float) -> float:
+        """Mean forward acceleration [m/s^2] over ``dt`` [s] that full throttle, straight ahead,
+        would give the car in ``state`` (its speed, gear and wheel spin; ``state`` untouched):
+        what this car can accelerate, for comparing against a driver with another car."""
+        probe = state.copy()
+        probe.vy = probe.r = probe.delta = 0.0
+        v0 = probe.vx
+        self.step(probe, 0.0, 1.0, dt)
+        return (probe.vx - v0) / dt
 
     def step(
         self, state: VehicleState, steer_cmd: float, accel_cmd: float, dt: float
