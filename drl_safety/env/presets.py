@@ -13,6 +13,10 @@
   the present speed, over the grip), so that the targets "at the limit" and "within the grip"
   are the same numbers on every road. Measured against ``lane`` over five seeds it was not
   better (README, Training), so it is not the default.
+- ``lane_traffic``: ``lane`` plus what a learner in traffic needs to see of it: the paper's 36
+  ``opponents`` sectors (the TORCS opponent sensors, nearest car per 10 degrees within 200 m)
+  and ``sumoSafeSpeed`` (the speed SUMO's car-following model allows behind the leader: the
+  gap and the closing speed in one number). For training in traffic (``[train] shield``).
 
 A trained policy records its keys in ``policy.json`` (``obs_keys``); everything that runs a policy
 (the ``ddpg`` controller, batch, evaluate, the shield) reads the keys from there, not from here.
@@ -42,6 +46,16 @@ OBS_PRESETS: dict[str, tuple[str, ...]] = {
         "curvatureAhead",
         "speedRatio",
         "latAccelAhead",
+    ),
+    "lane_traffic": (
+        *DDPG_KEYS,
+        "laneOffset",
+        "laneHeadingError",
+        "laneWidth",
+        "speedLimit",
+        "curvatureAhead",
+        "opponents",
+        "sumoSafeSpeed",
     ),
 }
 DEFAULT_OBS_PRESET = "lane"

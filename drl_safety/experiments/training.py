@@ -88,6 +88,8 @@ CSV_COLUMNS = (
     "critic_loss",
     "wall_s",
 )
+#: Added to episodes.csv where the run trains under the shield.
+SHIELD_COLUMNS = ("shield_active_frac",)
 EVAL_COLUMNS = ("step", "episode", "return", "length", "distance_m", "wall_s")
 TRAINER_VERSION = 1
 
@@ -193,6 +195,18 @@ class TrainConfig(Config):
         "allows, where the env's car, its tyres saturating, reaches 93-95 % of its grip)",
     )
 
+    shield: bool = param(
+        False,
+        help="train under the safety layer (the Shield of X+shield, its defaults): the env "
+        "drives the shield's command, the replay keeps the policy's own outputs; validation "
+        "stays without it (and without traffic)",
+    )
+    intervention_penalty: float = param(
+        0.0,
+        ge=0.0,
+        help="with shield: reward cost of a step at which the shield changed the command",
+    )
+
     @property
     def action_config(self) -> dict[str, Any]:
         """The action mode's gains, as recorded in policy.json (``action_config``)."""
@@ -208,6 +222,8 @@ class TrainConfig(Config):
         from drl_safety.env.presets import OBS_PRESETS
         from drl_safety.world.road_generator import parse_seeds
 
+        if self.intervention_penalty > 0.0 and not self.shield:
+            raise self.fail("intervention_penalty", "needs shield = true")
         if self.action_mode not in ACTION_MODES:
             raise self.fail("action_mode", f"unknown action mode; known: {list(ACTION_MODES)}")
 
@@ -258,17 +274,18 @@ class TrainingEnv:
     action_names: tuple[str, ...] | None = None
     # (index permutation, signs) mirroring a flat observation left <-> right, where defined
     mirror: tuple[np.ndarray, np.ndarray] | None = None
-    make: Callable[[str, Mapping[str, Any]], gym.Env[Any, Any]] | None = None  # net -> env
+    make: Callable[..., gym.Env[Any, Any]] | None = None  # (net, overrides, shielded) -> env
     action_mode: str = "direct"  # drl_safety.controllers.commands
     action_config: dict[str, Any] = field(default_factory=dict)  # its gains
 
-    def switch_net(self, net: str, **overrides: Any) -> None:
+    def switch_net(self, net: str, *, shielded: bool = True, **overrides: Any) -> None:
         """Replace the env by one on ``net`` (same keys and options; SUMO restarts at the next
-        reset anyway, and a road already loaded in this process is cached)."""
+        reset anyway, and a road already loaded in this process is cached); ``shielded=False``:
+        without the training's safety layer, if it has one."""
         if self.make is None:
             raise ValueError("this env cannot change its network")
         self.env.close()
-        self.env = self.make(net, overrides)
+        self.env = self.make(net, overrides, shielded)
 
     def mirror_image(
         self, obs: np.ndarray, action: np.ndarray, next_obs: np.ndarray
@@ -303,6 +320,63 @@ class CommandActions(gym.Wrapper[Any, Any, Any, Any]):
         return obs, reward, terminated, truncated, info
 
 
+class _Commanded:
+    """The inner controller of the training's shield: the command the policy's output became."""
+
+    name = "ddpg"
+
+    def __init__(self) -> None:
+        self.command = np.zeros(2, np.float32)
+
+    def reset(self, seed: int | None = None) -> None:
+        """Nothing to reset."""
+
+    def act(self, obs: Mapping[str, np.ndarray]) -> np.ndarray:
+        return self.command
+
+
+class ShieldedActions(gym.Wrapper[Any, Any, Any, Any]):
+    """The env under the safety layer: each (steering, acceleration) command goes through a
+    :class:`~drl_safety.controllers.shield.Shield` (the one ``ddpg+shield`` runs, for this env's
+    car, step and rangefinders) before the env executes it; a step at which the shield changed
+    it costs ``penalty`` of reward. ``info["shield_active"]``: whether it did; the episode's
+    count of such steps is :attr:`interventions`."""
+
+    def __init__(self, env: gym.Env[Any, Any], penalty: float = 0.0) -> None:
+        from drl_safety.controllers.shield import Shield
+
+        super().__init__(env)
+        base: Any = env.unwrapped
+        self._inner = _Commanded()
+        self.shield = Shield(
+            self._inner,
+            vehicle=base.params,
+            step_length_s=base.config.step_length,
+            track_angles_deg=np.degrees(base.sensor_cfg.track_angles).tolist(),
+        )
+        self.penalty = float(penalty)
+        self.interventions = 0
+        self._obs: Any = None
+
+    def reset(self, **kwargs: Any) -> tuple[Any, dict[str, Any]]:
+        obs, info = self.env.reset(**kwargs)
+        self.shield.reset(kwargs.get("seed"))
+        self._obs, self.interventions = obs, 0
+        return obs, info
+
+    def step(self, action: Any) -> tuple[Any, SupportsFloat, bool, bool, dict[str, Any]]:
+        if self._obs is None:
+            raise RuntimeError("ShieldedActions.step before reset")
+        self._inner.command = np.asarray(action, dtype=np.float32).reshape(2)
+        safe = self.shield.act(self._obs)
+        obs, reward, terminated, truncated, info = self.env.step(safe)
+        active = self.shield.intervened
+        self.interventions += int(active)
+        info["shield_active"] = active
+        self._obs = obs
+        return obs, float(reward) - (self.penalty if active else 0.0), terminated, truncated, info
+
+
 def make_env(
     env_id: str,
     net: str,
@@ -310,8 +384,13 @@ def make_env(
     obs_keys: Sequence[str] | None = None,
     action_mode: str = "direct",
     action_config: Mapping[str, Any] | None = None,
+    shield: bool = False,
+    intervention_penalty: float = 0.0,
 ) -> TrainingEnv:
     """Build the training env: the one place to adapt when the env's keyword arguments change.
+
+    ``shield``: the SUMO env under the safety layer (:class:`ShieldedActions`, below the action
+    mode's commands), except where :meth:`TrainingEnv.switch_net` asks for it without.
 
     The SUMO env gets ``net_file`` from ``--net`` and its observation dict is flattened with
     ``drl_safety.env.sensors.flatten(obs, obs_keys)`` (default: the paper's ``DDPG_KEYS``).
@@ -331,9 +410,13 @@ def make_env(
         action_cfg = LatAccelSpeedConfig.from_dict(action_config or {}, "train", "action_")
         commands = make_commands(action_mode, action_cfg)
 
-        def make(net: str, overrides: Mapping[str, Any]) -> gym.Env[Any, Any]:
+        def make(
+            net: str, overrides: Mapping[str, Any], shielded: bool = True
+        ) -> gym.Env[Any, Any]:
             options = {**env_options, **overrides}
             env = gym.make(env_id, net_file=str(resolve_net(net)), **options)
+            if shield and shielded:
+                env = ShieldedActions(env, intervention_penalty)
             return env if commands is None else CommandActions(env, commands)
 
         env = make(net, {})
@@ -367,6 +450,8 @@ def make_env(
             dict(action_config or {}),
         )
 
+    if shield:
+        raise ConfigError("train", "train.shield", True, f"needs {ENV_ID}")
     env = gym.make(env_id, **env_options)
     obs_space, act_space = env.observation_space, env.action_space
     if not isinstance(obs_space, gym.spaces.Box) or not isinstance(act_space, gym.spaces.Box):
@@ -678,7 +763,14 @@ def start_fresh(opts: RunOptions) -> Run:
     if train_cfg.action_mode != "direct" and env_id != ENV_ID:
         raise ConfigError("--action-mode", "action_mode", train_cfg.action_mode, f"needs {ENV_ID}")
     tenv = make_env(
-        env_id, state.env_net(), env_options, keys, train_cfg.action_mode, train_cfg.action_config
+        env_id,
+        state.env_net(),
+        env_options,
+        keys,
+        train_cfg.action_mode,
+        train_cfg.action_config,
+        train_cfg.shield,
+        train_cfg.intervention_penalty,
     )
     if opts.mirror and tenv.mirror is None:
         tenv.env.close()
@@ -730,7 +822,14 @@ def resume(opts: RunOptions) -> Run:
     keys = preset_keys(state.train_config.obs_preset) if state.env_id == ENV_ID else None
     tcfg = state.train_config
     tenv = make_env(
-        state.env_id, state.env_net(), state.env_options, keys, tcfg.action_mode, tcfg.action_config
+        state.env_id,
+        state.env_net(),
+        state.env_options,
+        keys,
+        tcfg.action_mode,
+        tcfg.action_config,
+        tcfg.shield,
+        tcfg.intervention_penalty,
     )
     episode_rng = np.random.default_rng()
     episode_rng.bit_generator.state = json.loads(state.episode_rng)
@@ -784,10 +883,12 @@ class EpisodeTally:
     actor_loss_sum: float = 0.0
     critic_loss_sum: float = 0.0
     n_updates: int = 0
+    shield_steps: int = 0  # steps at which the training's shield changed the command
 
-    def add(self, reward: float, stats: UpdateStats | None) -> None:
+    def add(self, reward: float, stats: UpdateStats | None, shield_active: bool = False) -> None:
         self.ret += reward
         self.length += 1
+        self.shield_steps += int(shield_active)
         if stats is not None:
             self.critic_loss_sum += stats.critic_loss
             self.actor_loss_sum += stats.actor_loss
@@ -823,7 +924,9 @@ class Trainer:
         self._wall_before = self.state.wall_s
         self._session_start = time.perf_counter()
         keep = self.agent.env_steps if opts.resume else None
-        self.episodes = open_log(opts.out / EPISODES_FILE, CSV_COLUMNS, keep)
+        shielded = self.state.env_id == ENV_ID and self.state.train_config.shield
+        episode_columns = CSV_COLUMNS + SHIELD_COLUMNS if shielded else CSV_COLUMNS
+        self.episodes = open_log(opts.out / EPISODES_FILE, episode_columns, keep)
         self.evals: AppendCsv | None = None
         self.road_mode = self.state.road_mode
         columns = ROAD_EVAL_COLUMNS if self.road_mode else EVAL_COLUMNS
@@ -878,7 +981,7 @@ class Trainer:
                 m_x, m_action, m_next_x = tenv.mirror_image(x, action, next_x)
                 agent.store(m_x, m_action, float(reward), m_next_x, bool(terminated))
             x = next_x
-            tally.add(float(reward), stats)
+            tally.add(float(reward), stats, bool(info.get("shield_active", False)))
             self.bar.update(1)
             if terminated or truncated:
                 need_reset = True
@@ -915,6 +1018,8 @@ class Trainer:
             info.get("distance_m", math.nan),
             self.wall_s(),
         )
+        if SHIELD_COLUMNS[0] in self.episodes.columns:
+            row[SHIELD_COLUMNS[0]] = round(tally.shield_steps / max(tally.length, 1), 4)
         self.episodes.append(row)
         self.bar.set_postfix(ret=f"{tally.ret:.1f}", avg_q=f"{row['avg_q']:.2f}", refresh=False)
         if self.evals is not None and self.agent.env_steps >= self.state.next_eval_step:
@@ -972,7 +1077,13 @@ class Trainer:
         scores = []
         for i, road_seed in enumerate(cfg.validation_seeds):
             road = cfg.road_net(road_seed, validation=True)
-            tenv.switch_net(road, random_start=False, max_steps=cfg.validation_max_steps)
+            tenv.switch_net(
+                road,
+                shielded=False,
+                random_start=False,
+                max_steps=cfg.validation_max_steps,
+                traffic=None,
+            )
             base: Any = tenv.env.unwrapped
             lanes = len(base.road.edge_lanes[base.route.edges[0]])
             rec = drive(
