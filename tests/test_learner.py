@@ -21,10 +21,13 @@ from drl_safety.errors import ConfigError
 from drl_safety.experiments import goal
 from drl_safety.experiments.multiseed import seed_options
 from drl_safety.experiments.training import (
+    ENV_ID,
     ROAD_EVAL_COLUMNS,
+    ShieldedActions,
     TrainConfig,
     TrainerState,
     main,
+    make_env,
     parse_options,
 )
 from drl_safety.world.road import Road
@@ -58,6 +61,9 @@ def test_presets_paper_is_the_papers_33_and_lane_adds_lane_inputs() -> None:
     ratios = preset_keys("lane_ratios")
     assert ratios == (*LANE_KEYS, "curvatureAhead", "speedRatio", "latAccelAhead")
     assert flat_size(ratios) == 33 + 4 + 2 * len(CURVATURE_AHEAD_M) + 1
+    traffic = preset_keys("lane_traffic")
+    assert traffic == (*preset_keys("lane"), "opponents", "sumoSafeSpeed")
+    assert flat_size(traffic) == flat_size(preset_keys("lane")) + 36 + 1
     with pytest.raises(ConfigError, match="nope") as err:
         preset_keys("nope")
     assert err.value.key_path == "obs_preset"
@@ -317,3 +323,79 @@ def test_multi_seed_training_on_generated_roads(tmp_path: Path) -> None:
     assert main(argv) == 0
     again = pd.read_csv(out / "summary.csv")
     assert list(again["validation_score"]) == list(summary["validation_score"])
+
+
+def test_intervention_penalty_needs_the_shield() -> None:
+    with pytest.raises(ConfigError, match="shield") as err:
+        TrainConfig(intervention_penalty=0.3)
+    assert err.value.key_path == "intervention_penalty"
+    assert TrainConfig(shield=True, intervention_penalty=0.3).intervention_penalty == 0.3
+
+
+def _shielded(env: object) -> bool:
+    """Whether a ShieldedActions wrapper is in the env's wrapper chain."""
+    while env is not None:
+        if isinstance(env, ShieldedActions):
+            return True
+        env = getattr(env, "env", None)
+    return False
+
+
+@pytest.mark.sumo
+def test_training_env_under_the_shield_keeps_the_car_on_the_road() -> None:
+    """Steering left at 25 m/s from the leftmost lane leaves the road in under a second; under
+    the training's shield the same commands keep the car on it, every step the shield changes
+    costs the penalty, and the env's own reward terms are untouched."""
+    results = {}
+    for shield in (False, True):
+        tenv = make_env(
+            ENV_ID,
+            "straight_3lane",
+            {"ego_speed": 25.0, "ego_lane": 2, "max_steps": 80},
+            shield=shield,
+            intervention_penalty=0.5,
+        )
+        tenv.env.reset(seed=0)
+        active, off_road, penalties = 0, False, []
+        for _ in range(60):
+            _, reward, term, trunc, info = tenv.env.step(np.array([0.6, 0.5], np.float32))
+            active += int(info.get("shield_active", False))
+            off_road |= bool(info["off_road"])
+            penalties.append(sum(info["reward_terms"].values()) - float(reward))
+            if term or trunc:
+                break
+        if shield:  # validation's env (shielded=False) has no shield; the training's has
+            tenv.switch_net("straight_3lane", shielded=False)
+            assert not _shielded(tenv.env)
+            tenv.switch_net("straight_3lane")
+            assert _shielded(tenv.env)
+        tenv.env.close()
+        results[shield] = (active, off_road, penalties)
+    assert results[False][:2] == (0, True) and max(map(abs, results[False][2])) < 1e-9
+    active, off_road, penalties = results[True]
+    assert not off_road and active > 0
+    assert sum(p == pytest.approx(0.5) for p in penalties) == active
+    assert all(p == pytest.approx(0.5) or abs(p) < 1e-9 for p in penalties)
+
+
+def test_training_in_traffic_under_the_shield_logs_its_interventions(tmp_path: Path) -> None:
+    """A short run on generated roads with traffic and the shield: episodes.csv gains the
+    shield's share of steps, validation runs on the empty roads, the policy sees the traffic."""
+    pytest.importorskip("libsumo")
+    cfg = tmp_path / "c.toml"
+    text = SMALL.replace(
+        "[env]\n", "[env]\ntraffic = { density_veh_per_km_lane = 10.0 }\n"
+    ).replace(
+        "[train]\n",
+        '[train]\nshield = true\nintervention_penalty = 0.2\nobs_preset = "lane_traffic"\n',
+    )
+    cfg.write_text(text)
+    out = tmp_path / "run"
+    argv = ["--steps", "150", "--eval-every", "100", "--config", str(cfg), "--out", str(out)]
+    assert main([*argv, "--no-progress"]) == 0
+    episodes = pd.read_csv(out / "episodes.csv")
+    assert list(episodes.columns)[-1] == "shield_active_frac"
+    assert episodes["shield_active_frac"].between(0.0, 1.0).all()
+    evals = pd.read_csv(out / "eval.csv")
+    assert set(evals["road"]) == {"generated:10000", "generated:10001"}
+    assert DDPGPolicy.load(out / "policy").obs_keys == preset_keys("lane_traffic")
