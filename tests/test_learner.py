@@ -6,12 +6,15 @@ from __future__ import annotations
 import json
 import math
 from pathlib import Path
+from typing import Any
 
+import gymnasium as gym
 import numpy as np
 import pandas as pd
 import pytest
 
 from drl_safety.controllers import make_controller
+from drl_safety.controllers.constant import ConstantController
 from drl_safety.controllers.ddpg_policy import DDPGPolicy
 from drl_safety.env import rewards
 from drl_safety.env.lookahead import CURVATURE_AHEAD_M, curvature_profile
@@ -20,6 +23,8 @@ from drl_safety.env.sensors import DDPG_KEYS, flat_size
 from drl_safety.errors import ConfigError
 from drl_safety.experiments import goal
 from drl_safety.experiments.multiseed import seed_options
+from drl_safety.experiments.runner import make_env_for
+from drl_safety.experiments.scenario import load_scenario
 from drl_safety.experiments.training import (
     ENV_ID,
     ROAD_EVAL_COLUMNS,
@@ -330,6 +335,69 @@ def test_intervention_penalty_needs_the_shield() -> None:
         TrainConfig(intervention_penalty=0.3)
     assert err.value.key_path == "intervention_penalty"
     assert TrainConfig(shield=True, intervention_penalty=0.3).intervention_penalty == 0.3
+
+
+def test_shield_scope_is_checked() -> None:
+    with pytest.raises(ConfigError, match="unknown scope") as err:
+        TrainConfig(shield=True, shield_scope="lateral")
+    assert err.value.key_path == "shield_scope"
+    with pytest.raises(ConfigError, match="needs shield") as err:
+        TrainConfig(shield_scope="longitudinal")
+    assert err.value.key_path == "shield_scope"
+    assert TrainConfig(shield=True, shield_scope="longitudinal").shield_scope == "longitudinal"
+
+
+class _Executed(gym.Wrapper[Any, Any, Any, Any]):
+    """Records the command the env below it was given."""
+
+    def step(self, action: Any) -> Any:
+        self.executed = np.array(action, dtype=np.float64, copy=True)
+        return self.env.step(action)
+
+
+@pytest.mark.sumo
+@pytest.mark.parametrize("steer", [0.0, 0.6])
+def test_the_longitudinal_training_shield_brakes_and_leaves_the_steering(
+    tmp_path: Path, steer: float
+) -> None:
+    """``shield_scope = "longitudinal"``: full throttle from 20 m/s towards a car at 8 m/s 30 m
+    ahead is braked by the shield (no collision), but the steering is the policy's own, so
+    steering left from the leftmost lane leaves the road (the learner meets the edge); only
+    the steps whose acceleration the shield changed cost the penalty."""
+    path = tmp_path / "slow.toml"
+    path.write_text(
+        'name = "slow"\nnet = "straight_3lane"\nego_route = ["s0"]\nduration_s = 12.0\n'
+        "[ego]\nlane = 2\nspeed_mps = 20.0\nstart_pos_m = 20.0\n"
+        '[[events]]\ntype = "slow_vehicle"\nahead_m = 30.0\nspeed_mps = 8.0\n'
+    )
+    scenario = load_scenario(path)
+    executed = _Executed(make_env_for(scenario, ConstantController(steer, 1.0)))
+    env = ShieldedActions(executed, 0.5, "longitudinal")
+    command = np.array([steer, 1.0], np.float32)
+    try:
+        env.reset(seed=0)
+        active, braked, off_road, collision = 0, 0, False, False
+        for _ in range(120):
+            _, reward, term, trunc, info = env.step(command)
+            assert executed.executed[0] == pytest.approx(steer)  # the policy's steering
+            changed = executed.executed[1] != pytest.approx(1.0)
+            assert info["shield_active"] == changed
+            penalty = sum(info["reward_terms"].values()) - float(reward)
+            assert penalty == pytest.approx(0.5 if changed else 0.0, abs=1e-9)
+            active += int(changed)
+            braked += int(executed.executed[1] < 0.0)
+            off_road |= bool(info["off_road"])
+            collision |= bool(info["collision"])
+            if term or trunc:
+                break
+    finally:
+        env.close()
+    assert env.interventions == active
+    assert not collision
+    if steer == 0.0:
+        assert braked > 0 and not off_road
+    else:
+        assert off_road
 
 
 def _shielded(env: object) -> bool:

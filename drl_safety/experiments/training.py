@@ -206,6 +206,13 @@ class TrainConfig(Config):
         ge=0.0,
         help="with shield: reward cost of a step at which the shield changed the command",
     )
+    shield_scope: str = param(
+        "all",
+        help="with shield: 'all' (the env drives the shield's steering and acceleration) or "
+        "'longitudinal' (the shield's acceleration, the policy's own steering: the learner "
+        "still meets the road's edge and learns to keep off it; the penalty counts only "
+        "steps whose acceleration the shield changed)",
+    )
 
     @property
     def action_config(self) -> dict[str, Any]:
@@ -224,6 +231,10 @@ class TrainConfig(Config):
 
         if self.intervention_penalty > 0.0 and not self.shield:
             raise self.fail("intervention_penalty", "needs shield = true")
+        if self.shield_scope not in SHIELD_SCOPES:
+            raise self.fail("shield_scope", f"unknown scope; known: {list(SHIELD_SCOPES)}")
+        if self.shield_scope != "all" and not self.shield:
+            raise self.fail("shield_scope", "needs shield = true")
         if self.action_mode not in ACTION_MODES:
             raise self.fail("action_mode", f"unknown action mode; known: {list(ACTION_MODES)}")
 
@@ -335,17 +346,27 @@ class _Commanded:
         return self.command
 
 
+#: What the training's shield may change (``[train] shield_scope``).
+SHIELD_SCOPES = ("all", "longitudinal")
+
+
 class ShieldedActions(gym.Wrapper[Any, Any, Any, Any]):
     """The env under the safety layer: each (steering, acceleration) command goes through a
     :class:`~drl_safety.controllers.shield.Shield` (the one ``ddpg+shield`` runs, for this env's
     car, step and rangefinders) before the env executes it; a step at which the shield changed
     it costs ``penalty`` of reward. ``info["shield_active"]``: whether it did; the episode's
-    count of such steps is :attr:`interventions`."""
+    count of such steps is :attr:`interventions`.
 
-    def __init__(self, env: gym.Env[Any, Any], penalty: float = 0.0) -> None:
+    ``scope`` ``"longitudinal"``: the env executes the shield's acceleration with the policy's
+    own steering, and only a changed acceleration counts as an intervention."""
+
+    def __init__(self, env: gym.Env[Any, Any], penalty: float = 0.0, scope: str = "all") -> None:
         from drl_safety.controllers.shield import Shield
 
+        if scope not in SHIELD_SCOPES:
+            raise ValueError(f"scope = {scope!r}: known {list(SHIELD_SCOPES)}")
         super().__init__(env)
+        self.scope = scope
         base: Any = env.unwrapped
         self._inner = _Commanded()
         self.shield = Shield(
@@ -369,8 +390,13 @@ class ShieldedActions(gym.Wrapper[Any, Any, Any, Any]):
             raise RuntimeError("ShieldedActions.step before reset")
         self._inner.command = np.asarray(action, dtype=np.float32).reshape(2)
         safe = self.shield.act(self._obs)
+        if self.scope == "longitudinal":
+            command = self._inner.command
+            safe = np.array([command[0], safe[1]], dtype=np.float32)
+            active = bool(safe[1] != command[1])
+        else:
+            active = self.shield.intervened
         obs, reward, terminated, truncated, info = self.env.step(safe)
-        active = self.shield.intervened
         self.interventions += int(active)
         info["shield_active"] = active
         self._obs = obs
@@ -386,6 +412,7 @@ def make_env(
     action_config: Mapping[str, Any] | None = None,
     shield: bool = False,
     intervention_penalty: float = 0.0,
+    shield_scope: str = "all",
 ) -> TrainingEnv:
     """Build the training env: the one place to adapt when the env's keyword arguments change.
 
@@ -416,7 +443,7 @@ def make_env(
             options = {**env_options, **overrides}
             env = gym.make(env_id, net_file=str(resolve_net(net)), **options)
             if shield and shielded:
-                env = ShieldedActions(env, intervention_penalty)
+                env = ShieldedActions(env, intervention_penalty, shield_scope)
             return env if commands is None else CommandActions(env, commands)
 
         env = make(net, {})
@@ -771,6 +798,7 @@ def start_fresh(opts: RunOptions) -> Run:
         train_cfg.action_config,
         train_cfg.shield,
         train_cfg.intervention_penalty,
+        train_cfg.shield_scope,
     )
     if opts.mirror and tenv.mirror is None:
         tenv.env.close()
@@ -830,6 +858,7 @@ def resume(opts: RunOptions) -> Run:
         tcfg.action_config,
         tcfg.shield,
         tcfg.intervention_penalty,
+        tcfg.shield_scope,
     )
     episode_rng = np.random.default_rng()
     episode_rng.bit_generator.state = json.loads(state.episode_rng)
