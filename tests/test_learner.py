@@ -22,7 +22,7 @@ from drl_safety.env.presets import preset_keys
 from drl_safety.env.sensors import DDPG_KEYS, flat_size
 from drl_safety.errors import ConfigError
 from drl_safety.experiments import goal
-from drl_safety.experiments.multiseed import seed_options
+from drl_safety.experiments.multiseed import seed_options, spread_stats
 from drl_safety.experiments.runner import make_env_for
 from drl_safety.experiments.scenario import load_scenario
 from drl_safety.experiments.training import (
@@ -328,6 +328,25 @@ def test_multi_seed_training_on_generated_roads(tmp_path: Path) -> None:
     assert main(argv) == 0
     again = pd.read_csv(out / "summary.csv")
     assert list(again["validation_score"]) == list(summary["validation_score"])
+
+
+def test_the_spread_is_drawn_only_where_every_seed_has_a_value() -> None:
+    """Seed b evaluates later and seed c stops earlier: the band and the median cover only the
+    middle columns, where all three have values (no jump with the set of seeds)."""
+    nan = math.nan
+    stack = np.array(
+        [
+            [1.0, 2.0, 3.0, 4.0],  # a
+            [nan, 6.0, 0.0, 5.0],  # b: no value at the first step
+            [2.0, 4.0, 9.0, nan],  # c: none at the last
+        ]
+    )
+    lo, mid, hi = spread_stats(stack)
+    assert np.isnan([lo[0], mid[0], hi[0], lo[3], mid[3], hi[3]]).all()
+    assert lo[1:3].tolist() == [2.0, 0.0]
+    assert mid[1:3].tolist() == [4.0, 3.0]
+    assert hi[1:3].tolist() == [6.0, 9.0]
+    assert np.isnan(spread_stats(np.array([[nan, 1.0], [2.0, nan]]))[1]).all()
 
 
 def test_intervention_penalty_needs_the_shield() -> None:

@@ -10,9 +10,10 @@ roads (:mod:`drl_safety.experiments.goal`, ``--test-laps`` laps; 0: skipped), in
 Writes into ``--out``: ``summary.csv`` and ``summary.md`` (per seed: steps, wall-clock, steps/s,
 the best validation score and its step, the test results against the goal), ``return_spread.png``
 and ``avg_q_spread.png`` (the paper's Figure 5 over all seeds: every seed's smoothed curve, the
-median and the min-max band), ``validation_spread.png`` (mean validation score per
-evaluation). ``--export`` copies the policy of the seed with the best validation score
-(validation roads only: the test results play no part in the choice).
+median and the min-max band, drawn only where every seed has a value), ``validation_spread.png``
+(mean validation score per evaluation, the same way). ``--export`` copies the policy of the
+seed with the best validation score (validation roads only: the test results play no part in
+the choice).
 """
 
 from __future__ import annotations
@@ -261,6 +262,24 @@ def plot_spread(runs: Sequence[Path], out: Path, bins: int = 12) -> None:
         )
 
 
+def spread_stats(stack: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Min, median and max over the seeds (rows of ``stack``) at each point (column), NaN
+    wherever a seed has no value: a median over the seeds that happen to have data there
+    (before a seed's first evaluation, after a shorter run's last) would jump with the set of
+    seeds, not with training."""
+    stack = np.asarray(stack, dtype=float)
+    complete = np.isfinite(stack).all(axis=0)
+    lo, mid, hi = (np.full(stack.shape[1], np.nan) for _ in range(3))
+    if complete.any():
+        cols = stack[:, complete]
+        lo[complete], mid[complete], hi[complete] = (
+            cols.min(axis=0),
+            np.median(cols, axis=0),
+            cols.max(axis=0),
+        )
+    return lo, mid, hi
+
+
 def _spread_figure(
     plt: Any, x: np.ndarray, curves: Mapping[str, np.ndarray], ylabel: str, path: Path
 ) -> None:
@@ -268,12 +287,7 @@ def _spread_figure(
     fig, ax = plt.subplots(figsize=(7, 4))
     for name, y in curves.items():
         ax.plot(x, y, lw=0.8, alpha=0.6, label=name)
-    with np.errstate(all="ignore"):
-        import warnings
-
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore", RuntimeWarning)
-            lo, mid, hi = np.nanmin(stack, 0), np.nanmedian(stack, 0), np.nanmax(stack, 0)
+    lo, mid, hi = spread_stats(stack)
     ax.fill_between(x, lo, hi, color="grey", alpha=0.2, label="min-max over seeds")
     ax.plot(x, mid, color="black", lw=1.8, label="median")
     ax.set_xlabel("env steps")
@@ -286,4 +300,11 @@ def _spread_figure(
     plt.close(fig)
 
 
-__all__ = ["plot_spread", "run_seed", "seed_options", "train_seeds", "write_summary"]
+__all__ = [
+    "plot_spread",
+    "run_seed",
+    "seed_options",
+    "spread_stats",
+    "train_seeds",
+    "write_summary",
+]
