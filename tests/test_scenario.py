@@ -516,3 +516,46 @@ def test_event_classes_check_their_parameters_directly() -> None:
     assert edges[0] == "a" and pos == 0.0 and lanes == 2
     edges, pos, _ = loop.locate(-80.0, 5.0)  # front at 19.6 on a
     assert edges[:2] == ("a", "b") and pos == pytest.approx(19.6)
+
+
+@pytest.mark.sumo
+def test_the_vehicle_table_is_the_ego_car_for_the_env_and_the_controllers(tmp_path: Path) -> None:
+    """``[vehicle]`` (VehicleParams fields) reaches the env's car model and every controller's
+    model of it; at full lock from 5 m/s a car with 35 degrees of lock turns more in 1 s than
+    the default 21 degrees (a real run in SUMO, the env's own dynamics)."""
+    turned = {}
+    for lock in (None, 0.610865):
+        text = BASE.replace("speed_mps = 10.0", "speed_mps = 5.0").replace("lane = 1", "lane = 0")
+        if lock is not None:
+            text += f"[vehicle]\nmax_wheel_angle = {lock}\n"
+        scenario = load_scenario(write(tmp_path, text, f"v{lock}.toml"))
+        shield = make_controller_for(scenario, "tracking+shield", policy_path=None)
+        want = 0.366519 if lock is None else lock
+        assert scenario.vehicle.max_wheel_angle == want
+        assert shield.limits.max_wheel_angle_rad == want  # type: ignore[attr-defined]
+        env = make_env_for(scenario, ConstantController(1.0, 0.0))
+        try:
+            assert env.params == scenario.vehicle
+            env.reset(seed=0)
+            assert env.state is not None
+            h0 = env.state.psi
+            for _ in range(10):
+                env.step(np.array([1.0, 0.0], np.float32))
+            turned[lock] = env.state.psi - h0  # small: no wrap-around
+        finally:
+            env.close()
+    assert 0.0 < turned[None] < turned[0.610865]
+
+
+def test_vehicle_values_are_checked(tmp_path: Path) -> None:
+    expect_error(
+        write(tmp_path, BASE + "[vehicle]\nmax_wheel_angle = 2.0\n"),
+        "vehicle.max_wheel_angle",
+        "2.0",
+    )
+    err = expect_error(
+        write(tmp_path, BASE + "[vehicle]\nlock = 0.5\n", "u.toml"), "vehicle.lock", "0.5"
+    )
+    assert "max_wheel_angle" in err.reason  # the valid keys are listed
+    gears = BASE + "[vehicle]\ngear_ratios = [3.5, 4.0]\n"
+    expect_error(write(tmp_path, gears, "g.toml"), "vehicle.gear_ratios[1]", "4.0")

@@ -29,7 +29,6 @@ from drl_safety.experiments.runner import controller_commands, make_controller_f
 from drl_safety.experiments.scenario import Scenario, load_scenario
 from drl_safety.io import atomic_path, atomic_write_text, write_frame_atomic
 from drl_safety.paths import SCENARIO_DIR
-from drl_safety.world.vehicle import VehicleParams
 
 # (key, scenario file, title, snapshot time [s]; None: where DDPG steers hardest)
 SITUATIONS: tuple[tuple[str, str, str, float | None], ...] = (
@@ -97,7 +96,7 @@ def run_situation(
     paper, and the line shows where and how the layer would have overridden it.
     """
     replay = _Replay()
-    shadow = Shield(replay, ShieldConfig(), VehicleParams(), step_length_s=scenario.step_length_s)
+    shadow = Shield(replay, ShieldConfig(), scenario.vehicle, step_length_s=scenario.step_length_s)
     env = make_env_for(scenario, controller)
     env.render_mode = "rgb_array"
     frames: list[np.ndarray] = []

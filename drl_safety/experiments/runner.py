@@ -20,7 +20,6 @@ from drl_safety.env.driving_env import SumoDrivingEnv
 from drl_safety.errors import ConfigError
 from drl_safety.experiments.metrics import EpisodeMetrics
 from drl_safety.experiments.scenario import Scenario
-from drl_safety.world.vehicle import VehicleParams
 
 #: Per-step info keys copied into a trace (renamed with their units where they lack one).
 TRACE_INFO_KEYS: tuple[tuple[str, str], ...] = (
@@ -137,7 +136,7 @@ def make_controller_for(
         tracking=cfg.tracking,
         adaptive=cfg.adaptive,
         shield=cfg.shield,
-        vehicle=VehicleParams(),
+        vehicle=scenario.vehicle,
         track_angles_deg=None,  # the env's default fan (make_env_for sets no preset)
         step_s=scenario.step_length_s,
     )
@@ -173,6 +172,7 @@ def make_env_for(scenario: Scenario, controller: Controller) -> SumoDrivingEnv:
         events=scenario.make_events(),
         step_length=scenario.step_length_s,
         max_steps=scenario.max_steps,
+        vehicle=scenario.vehicle,
         **sumo_driver_options(controller),
         sumo_args=lane_change_args(scenario.lane_change_duration_s),
     )

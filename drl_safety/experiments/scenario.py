@@ -62,6 +62,10 @@ Schema (units in the key names; ``scenarios/*.toml`` are worked examples)::
     [controller.adaptive]             # AdaptiveBlendConfig fields
     [controller.shield]               # ShieldConfig fields (the X+shield controllers)
 
+    [vehicle]                         # optional: the ego car (drl_safety.world.vehicle.
+    max_wheel_angle = 0.61            # VehicleParams fields; default: the TORCS-like car),
+                                      # for the env and for every controller's model of it
+
 Paths (``net`` when it is not a builtin name, ``routes``) resolve relative to the scenario
 file, never the working directory. A ``net`` value counts as a path when it ends in ``.xml``
 or contains a ``/``; otherwise it must be one of
@@ -192,6 +196,9 @@ class ScenarioFile(Config):
     traffic: Mapping[str, Any] | None = param(None, help="[traffic] table (TrafficSpec)")
     events: list[Mapping[str, Any]] = param(default_factory=list, help="[[events]]")
     controller: Mapping[str, Any] = param(default_factory=dict, help="[controller] table")
+    vehicle: VehicleParams = param(
+        default_factory=VehicleParams, help="[vehicle] table: the ego car (VehicleParams)"
+    )
 
     def check(self) -> None:
         """The name, one step at least, and the seeds."""
@@ -262,6 +269,7 @@ class Scenario:
     begin_s: float | None = None  # simulation start [s]; None: the env's default
     lane_change_duration_s: float = 0.0  # SUMO's --lanechange.duration [s]; 0: one step
     ranges_as: str = ""  # the name the ranges are drawn under; "": ``name``
+    vehicle: VehicleParams = dataclasses.field(default_factory=VehicleParams)  # the ego car
 
     @property
     def draw_name(self) -> str:
@@ -344,7 +352,7 @@ def _check_route(source: str, key: str, net: sumolib.net.Net, edges: Sequence[st
 
 
 def _placement(
-    source: str, net_file: Path, route: tuple[str, ...], ego: EgoConfig
+    source: str, net_file: Path, route: tuple[str, ...], ego: EgoConfig, ego_length: float
 ) -> ev.EgoPlacement:
     """The ego's start on its route, in the env's route coordinates (drl_safety.world.road)."""
     road = load_road(net_file)
@@ -352,7 +360,6 @@ def _placement(
         r = road.make_route(route)
     except DrlSafetyError as err:
         raise ConfigError(source, "ego_route", list(route), str(err)) from None
-    ego_length = VehicleParams().length
     limit = r.length if r.closed else r.length - ego_length
     if ego.start_pos_m >= limit:
         raise ConfigError(
@@ -540,7 +547,7 @@ def _parse_concrete(data: Mapping[str, Any], source: Path) -> Scenario:
     ego = _check_ego(src, doc.ego, net, doc.ego_route)
     placement = None
     if doc.ego_route is not None and not ego.random_start:
-        placement = _placement(src, net_file, doc.ego_route, ego)
+        placement = _placement(src, net_file, doc.ego_route, ego, doc.vehicle.length)
     traffic = None if doc.traffic is None else _traffic(src, doc.traffic)
     events = tuple(_event(src, i, t, net, placement) for i, t in enumerate(doc.events))
     return Scenario(
@@ -561,6 +568,7 @@ def _parse_concrete(data: Mapping[str, Any], source: Path) -> Scenario:
         begin_s=doc.begin_s,
         lane_change_duration_s=doc.lane_change_duration_s,
         ranges_as=doc.ranges_as,
+        vehicle=doc.vehicle,
     )
 
 
