@@ -36,12 +36,13 @@ for name, d in runs.items():
         sys.exit(f"{name}: no rows")
     d = d.merge(sumo, on=["scenario", "seed"], suffixes=("", "_sumo"))
     for scenario, g in [*d.groupby("scenario"), ("all", d)]:
+        at_fault = int(g.ego_at_fault.fillna(0).sum())
         rows.append(
             {
                 "policy": name,
                 "scenario": scenario,
                 "episodes": len(g),
-                "collisions (at fault)": f"{int(g.collision.sum())} ({int(g.ego_at_fault.fillna(0).sum())})",
+                "collisions (at fault)": f"{int(g.collision.sum())} ({at_fault})",
                 "off_road": int(g.off_road.sum()),
                 "speed m/s": round(float(g.mean_speed_mps.mean()), 1),
                 "distance share": round(float(g.distance_m.sum() / g.distance_m_sumo.sum()), 3),
