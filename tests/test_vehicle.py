@@ -353,3 +353,49 @@ def test_road_gear_is_the_gearbox_shift_rule() -> None:
     assert model.road_gear(2, 0.0) == 1
     with pytest.raises(ValueError, match="gear = 6"):
         model.reset(0.0, 0.0, 0.0, 20.0, gear=6)
+
+
+def test_kickdown_shifts_down_at_full_throttle_only_when_asked() -> None:
+    """At 22 m/s the road-speed rpm is 22 / 0.31 * 3.7 * 60 / (2 pi) = 2507.4 per unit of gear
+    ratio: 8776 / 5266 / 3510 / 2507 / 2006 rpm in gears 1-5. With ``kickdown_rpm`` 6000 a full
+    throttle step from 5th ends in 2nd (the lowest gear under 6000), and the car accelerates
+    over 2.5 times as hard; below ``kickdown_throttle`` (0.9), or with the default (no
+    kickdown), it stays in 5th."""
+    gears = {}
+    for kick in (0.0, 6000.0):
+        model = VehicleModel(VehicleParams(kickdown_rpm=kick))
+        for throttle in (1.0, 0.85):
+            state = model.reset(0.0, 0.0, 0.0, 22.0)
+            assert state.gear == 5
+            model.step(state, 0.0, throttle, 0.1)
+            gears[kick, throttle] = state.gear
+    assert gears == {(0.0, 1.0): 5, (0.0, 0.85): 5, (6000.0, 1.0): 2, (6000.0, 0.85): 5}
+    plain = VehicleModel().reset(0.0, 0.0, 0.0, 22.0)
+    kicked = VehicleModel(VehicleParams(kickdown_rpm=6000.0))
+    accel = kicked.full_throttle_accel(kicked.reset(0.0, 0.0, 0.0, 22.0), 0.1)
+    assert accel > 2.5 * VehicleModel().full_throttle_accel(plain, 0.1)
+
+
+def test_kickdown_does_not_hunt() -> None:
+    """Full throttle for 20 s from 22 m/s with kickdown: after the kickdown the gearbox only
+    shifts up (at 6500 rpm the next gear is at 6500 * 2.1 / 3.5 = 3900 rpm or less, and the
+    gear below it above 6000: no kickdown back), and the car is faster than without it."""
+    speeds = {}
+    for kick in (0.0, 6000.0):
+        model = VehicleModel(VehicleParams(kickdown_rpm=kick))
+        state = model.reset(0.0, 0.0, 0.0, 22.0)
+        seen = []
+        for _ in range(200):
+            model.step(state, 0.0, 1.0, 0.1)
+            seen.append(state.gear)
+        if kick:
+            assert seen[0] == 2
+            assert all(b >= a for a, b in itertools.pairwise(seen))
+        speeds[kick] = state.vx
+    assert speeds[6000.0] > speeds[0.0]
+
+
+@pytest.mark.parametrize("rpm", [1500.0, 6500.0, 7000.0])
+def test_kickdown_rpm_must_lie_between_the_shift_points(rpm: float) -> None:
+    with pytest.raises(ConfigError, match="kickdown_rpm"):
+        VehicleParams(kickdown_rpm=rpm)

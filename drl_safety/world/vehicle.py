@@ -31,8 +31,9 @@ Model
   the drive demand leaves the rear friction circle the rear wheels spin: ``rear_spin`` (wheel
   speed above rolling speed) integrates the excess torque, the sliding tyres transmit their full
   grip (split with the lateral demand), and the spin decays once the demand drops. Automatic
-  gearbox shifting on road-speed (output shaft) rpm with hysteresis. No engine braking: zero
-  throttle coasts.
+  gearbox shifting on road-speed (output shaft) rpm with hysteresis; optional kickdown
+  (``kickdown_rpm``, off by default): at full throttle it shifts down, a gear per substep, while
+  the lower gear's rpm stays under ``kickdown_rpm``. No engine braking: zero throttle coasts.
 * Brakes: force proportional to the (negative) command up to ``max_brake_force``, split
   front/rear, capped by each axle's friction; wheel speeds follow the road (no locking).
 * Resistances: aero drag ``0.5 rho CdA V^2`` opposing the velocity, rolling resistance
@@ -135,6 +136,17 @@ class VehicleParams(Config):
     drivetrain_efficiency: float = _pos(0.9, "", "engine-to-wheel torque efficiency", le=1.0)
     upshift_rpm: float = _pos(6500.0, "rpm", "road-speed engine rpm above which to shift up")
     downshift_rpm: float = _pos(2000.0, "rpm", "road-speed engine rpm below which to shift down")
+    kickdown_rpm: float = param(
+        0.0,
+        ge=0.0,
+        unit="rpm",
+        help="kickdown: at a throttle of kickdown_throttle or more, shift down while the next "
+        "lower gear's road-speed rpm stays below this (between downshift_rpm and upshift_rpm); "
+        "0: none (the default: shifts by road-speed rpm alone, as TORCS's simple gearbox)",
+    )
+    kickdown_throttle: float = param(
+        0.9, gt=0.0, le=1.0, help="throttle command from which the kickdown acts"
+    )
     max_brake_force: float = _pos(
         13_500.0, "N", "total brake force at command -1 (before friction)"
     )
@@ -185,6 +197,12 @@ class VehicleParams(Config):
         if not self.idle_rpm < self.downshift_rpm < self.upshift_rpm < self.redline_rpm:
             raise self.fail(
                 "downshift_rpm", "need idle_rpm < downshift_rpm < upshift_rpm < redline_rpm"
+            )
+        if self.kickdown_rpm and not self.downshift_rpm < self.kickdown_rpm < self.upshift_rpm:
+            raise self.fail(
+                "kickdown_rpm",
+                f"must be 0 (none) or between downshift_rpm = {self.downshift_rpm} and "
+                f"upshift_rpm = {self.upshift_rpm} (else the gearbox hunts)",
             )
         steps = [ratios[i + 1] / ratios[i] for i in range(len(ratios) - 1)]
         if steps and self.downshift_rpm >= self.upshift_rpm * min(steps):
@@ -284,6 +302,8 @@ class VehicleModel:
         "_inv_l",
         "_inv_m",
         "_inv_r",
+        "_kick",
+        "_kick_throttle",
         "_kin_vy",
         "_last_dt",
         "_last_n",
@@ -338,6 +358,8 @@ class VehicleModel:
         self._redline = p.redline_rpm
         self._up = p.upshift_rpm
         self._down = p.downshift_rpm
+        self._kick = p.kickdown_rpm  # 0.0: no kickdown
+        self._kick_throttle = p.kickdown_throttle
         self._top = len(p.gear_ratios) - 1  # index of the top gear
         self._gear_consts = [self._gear_constants(g) for g in p.gear_ratios]
         self._table, self._slope = _resample_curve(p.torque_curve, p.redline_rpm)
@@ -464,6 +486,7 @@ class VehicleModel:
             throttle, b_front, b_rear = accel, 0.0, 0.0  # [-], [N], [N]
         else:
             throttle, b_front, b_rear = 0.0, -accel * self._brake_front, -accel * self._brake_rear
+        kick = self._kick if throttle >= self._kick_throttle else 0.0  # [rpm]; 0.0: none
 
         cos, sin, atan2, tanh, sqrt = math.cos, math.sin, math.atan2, math.tanh, math.sqrt
         h = self._h
@@ -513,6 +536,10 @@ class VehicleModel:
             rpm_road = omega_roll * rpm_per_omega
             if (rpm_road > up and gi < top) or (rpm_road < down and gi > 0):
                 gi += 1 if rpm_road > up else -1
+                rpm_per_omega, drive_gain, grip_share, spin_gain, omega_cap = gear_consts[gi]
+                inv_grip = 1.0 / grip_share
+            elif kick and gi > 0 and omega_roll * gear_consts[gi - 1][0] < kick:
+                gi -= 1  # kickdown: one gear per substep
                 rpm_per_omega, drive_gain, grip_share, spin_gain, omega_cap = gear_consts[gi]
                 inv_grip = 1.0 / grip_share
             f_drive = 0.0  # [N] engine force at the rear tyres' radius
