@@ -6,10 +6,11 @@ car's acceleration (``sumo-ego-accel``), against SUMO's own driver; 20 seeds eac
     python results/kickdown.py results/kickdown > results/kickdown/kickdown.md
 
 Writes the kickdown copies of the scenarios (``<name>_kick``, the same file plus the
-``[vehicle]`` table) into the folder, runs the two batches there (``base.csv``: the scenarios
-as shipped, with ``sumo``; ``kick.csv``: the copies) unless their CSVs are complete (a batch
-resumes), and prints per scenario the distance as a share of SUMO's driver's, collisions (at
-fault) and off-road, and the intervention rate of ``ddpg+shield``.
+``[vehicle]`` table) into the folder, runs the batches there (``base.csv``: the scenarios as
+shipped, with ``sumo``; ``kick.csv``: the copies; ``stress_kick.csv``: three stress scenarios
+with the kickdown, drawn as the originals, against ``results/stress.csv``) unless their CSVs
+are complete (a batch resumes), and prints per scenario the distance as a share of SUMO's
+driver's, collisions (at fault) and off-road, and the intervention rate of ``ddpg+shield``.
 """
 
 import subprocess
@@ -19,6 +20,9 @@ from pathlib import Path
 import pandas as pd
 
 SCENARIOS = ("braking_leader", "slow_leader", "highway_light", "stop_and_go", "on_ramp_merge")
+#: Stress scenarios (scenarios/stress/<name>.toml, 50 seeds) rerun with the kickdown; their
+#: default-car rows are results/stress.csv's.
+STRESS = ("braking_leader", "stop_and_go", "slow_in_curve")
 KICKDOWN = "\n[vehicle]\nkickdown_rpm = 6000.0\n"
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -37,12 +41,19 @@ for name in SCENARIOS:
     (copies / f"{name}_kick.toml").write_text(
         text.replace(head, f'name = "{name}_kick"') + KICKDOWN
     )
+for name in STRESS:  # the same ranges, seed by seed (ranges_as the original)
+    text = (ROOT / "scenarios" / "stress" / f"{name}.toml").read_text()
+    head = f'name = "stress_{name}"'
+    if head not in text or "[vehicle]" in text or "ranges_as" in text:
+        sys.exit(f"scenarios/stress/{name}.toml: expected {head}, no [vehicle], no ranges_as")
+    paired = f'name = "stress_{name}_kick"\nranges_as = "stress_{name}"'
+    (copies / f"stress_{name}_kick.toml").write_text(text.replace(head, paired) + KICKDOWN)
 
 
-def batch(files: list[Path], controllers: str, csv: Path) -> None:
+def batch(files: list[Path], controllers: str, csv: Path, seeds: int = 20) -> None:
     cmd = [sys.executable, "-m", "drl_safety.batch", *map(str, files), "--controllers"]
-    cmd += [controllers, "--seeds", "20", "--workers", "2", "--out", str(csv), "--no-progress"]
-    subprocess.run(cmd, check=True, stdout=sys.stderr)
+    cmd += [controllers, "--seeds", str(seeds), "--workers", "2", "--out", str(csv)]
+    subprocess.run([*cmd, "--no-progress"], check=True, stdout=sys.stderr)
 
 
 shipped = [ROOT / "scenarios" / f"{n}.toml" for n in SCENARIOS]
@@ -50,6 +61,8 @@ batch(shipped, "ddpg+shield,sumo-ego-accel,sumo", out / "base.csv")
 batch(
     [copies / f"{n}_kick.toml" for n in SCENARIOS], "ddpg+shield,sumo-ego-accel", out / "kick.csv"
 )
+stress_files = [copies / f"stress_{n}_kick.toml" for n in STRESS]
+batch(stress_files, "ddpg+shield", out / "stress_kick.csv", seeds=50)
 
 base = pd.read_csv(out / "base.csv")
 kick = pd.read_csv(out / "kick.csv").assign(scenario=lambda d: d.scenario.str.removesuffix("_kick"))
@@ -85,3 +98,27 @@ table = pd.DataFrame(rows).sort_values(["controller", "scenario", "car"], kind="
 print("# Kickdown: distance as a share of SUMO's driver's, 20 seeds per row\n")
 print(f"`python results/kickdown.py {out}`\n")
 print(table.astype(object).where(table.notna(), "").to_markdown(index=False))
+
+stress = pd.read_csv(ROOT / "results" / "stress.csv")
+stress_kick = pd.read_csv(out / "stress_kick.csv")
+rows = []
+for name in STRESS:
+    scenario = f"stress_{name}"
+    sumo_m = stress[(stress.scenario == scenario) & (stress.controller == "sumo")].distance_m.sum()
+    default = stress[(stress.scenario == scenario) & (stress.controller == "ddpg+shield")]
+    kicked = stress_kick[stress_kick.scenario == f"{scenario}_kick"]
+    for car, g in (("default (results/stress.csv)", default), ("kickdown", kicked)):
+        rows.append(
+            {
+                "scenario": scenario,
+                "car": car,
+                "episodes": len(g),
+                "distance share": round(float(g.distance_m.sum() / sumo_m), 3),
+                "collisions (at fault)": f"{int(g.collision.sum())} "
+                f"({int(g.ego_at_fault.fillna(0).sum())})",
+                "off-road": int(g.off_road.sum()),
+                "intervention": round(float(g.shield_active_frac.mean()), 2),
+            }
+        )
+print("\n## Stress scenarios, `ddpg+shield`, 50 seeds (the same draws)\n")
+print(pd.DataFrame(rows).to_markdown(index=False))
