@@ -154,6 +154,55 @@ def test_pools_read_the_tasks_one_at_a_time_as_workers_free_up(tmp_path: Path) -
     assert all(o.value == t for t, o in results)
 
 
+POOL_OF_A_SLEEPER = """
+import time
+from drl_safety.experiments.pools import LocalPool
+
+if __name__ == "__main__":
+    with LocalPool(1, time.sleep) as pool:
+        pool.wait_ready()
+        print(pool._workers[0].process.pid, flush=True)
+        for _ in pool.run([120.0]):
+            pass
+"""
+
+
+def _running(pid: int) -> bool:
+    """Whether process ``pid`` exists and is not a zombie (Linux /proc)."""
+    try:
+        stat = Path(f"/proc/{pid}/stat").read_text()
+    except FileNotFoundError:
+        return False
+    return stat.rsplit(")", 1)[1].split()[0] != "Z"
+
+
+@pytest.mark.skipif(not Path("/proc/self/stat").is_file(), reason="needs Linux /proc")
+def test_a_local_worker_exits_when_its_parent_is_killed(tmp_path: Path) -> None:
+    """SIGKILL the process that owns a pool while its worker runs a 120 s task: the worker
+    exits within seconds instead of finishing its task (a run killed that way and restarted
+    would otherwise have two processes writing into the same folder)."""
+    script = tmp_path / "sleeper.py"
+    script.write_text(POOL_OF_A_SLEEPER)
+    parent = subprocess.Popen(
+        [sys.executable, str(script)], stdout=subprocess.PIPE, text=True, cwd=tmp_path
+    )
+    try:
+        assert parent.stdout is not None
+        worker = int(parent.stdout.readline())
+        time.sleep(1.0)  # the task is running
+        assert _running(worker)
+    finally:
+        parent.send_signal(signal.SIGKILL)
+        parent.wait(30)
+    deadline = time.monotonic() + 10.0
+    while _running(worker) and time.monotonic() < deadline:
+        time.sleep(0.1)
+    still = _running(worker)
+    if still:
+        os.kill(worker, signal.SIGKILL)
+    assert not still, "the worker outlived its killed parent"
+
+
 def test_make_pool_rejects_bad_arguments() -> None:
     with pytest.raises(ValueError, match="backend"):
         pools.make_pool("threads", 2, abs)

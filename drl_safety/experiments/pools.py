@@ -15,7 +15,9 @@ Both pools keep the same guarantees:
   and the pool goes on;
 - each task gives exactly one outcome (none is retried, none is lost);
 - when the consumer stops early (an exception, Ctrl-C, closing the generator) no task keeps
-  running.
+  running; a local worker whose parent process is gone (killed with SIGTERM or SIGKILL, so it
+  could not close the pool) exits within about a second instead of finishing its task into
+  the run's folder.
 
 ``LocalPool`` uses ``multiprocessing`` (spawn); ``RayPool`` uses one Ray actor per worker
 (``num_cpus=1`` each, no restarts, no retries) on a local Ray instance or on an existing cluster
@@ -37,6 +39,7 @@ import multiprocessing as mp
 import multiprocessing.connection as mpc
 import os
 import pickle
+import threading
 import time
 import traceback
 from collections.abc import Callable, Iterable, Iterator
@@ -147,9 +150,23 @@ class _Tasks(Generic[T]):
 
 
 # ---------------------------------------------------------------------------------- local
-def _worker_main(conn: mpc.Connection, fn_bytes: bytes) -> None:
+#: How often [s] a local worker checks that its parent process is still there.
+PARENT_CHECK_S = 0.5
+
+
+def _exit_with_parent(parent: int) -> None:
+    """Exit this process as soon as its parent ``parent`` is gone (the process is re-parented
+    then). A pool killed without closing (SIGTERM, SIGKILL) would otherwise leave its workers
+    running their tasks, writing into folders a restarted run may be using."""
+    while os.getppid() == parent:
+        time.sleep(PARENT_CHECK_S)
+    os._exit(1)
+
+
+def _worker_main(conn: mpc.Connection, fn_bytes: bytes, parent: int) -> None:
     """A worker process: load the task function, say it is ready, then run tasks from ``conn``
-    until told to stop (None) or a task raises."""
+    until told to stop (None) or a task raises; exit at once if the parent ``parent`` dies."""
+    threading.Thread(target=_exit_with_parent, args=(parent,), daemon=True).start()
     fn = pickle.loads(fn_bytes)
     conn.send(("ready", None, "", 0.0))
     while True:
@@ -167,7 +184,9 @@ class _Worker:
 
     def __init__(self, ctx: Any, fn_bytes: bytes, threads: int | None) -> None:
         self.conn, child = ctx.Pipe()
-        self.process = ctx.Process(target=_worker_main, args=(child, fn_bytes), daemon=True)
+        self.process = ctx.Process(
+            target=_worker_main, args=(child, fn_bytes, os.getpid()), daemon=True
+        )
         with _thread_env(threads):
             self.process.start()
         child.close()
