@@ -121,6 +121,23 @@ def test_a_policy_applies_its_recorded_mode(tmp_path: Path) -> None:
         DDPGPolicy.load(folder)
 
 
+def test_a_policy_steers_as_a_share_of_its_own_cars_lock(tmp_path: Path) -> None:
+    """The same lateral-acceleration output is the same wheel angle on any car, so on a car
+    with 35 degrees of lock (0.610865 rad) the steering command is 0.366519 / 0.610865 = 0.6 of
+    the default car's: without the car, a policy on it would steer 1.67 times too hard."""
+    from drl_safety.world.vehicle import VehicleParams
+
+    wide = VehicleParams(max_wheel_angle=0.610865)
+    assert LatAccelSpeedCommands(EgoLimits.of(wide)).steering(0.5, 25.0) == pytest.approx(
+        0.6 * 0.072152, abs=1e-6
+    )
+    folder = _policy(tmp_path, "lat_accel_speed")
+    own, default = DDPGPolicy.load(folder, vehicle=wide), DDPGPolicy.load(folder)
+    assert own._commands is not None and default._commands is not None
+    assert own._commands.limits.max_wheel_angle_rad == 0.610865
+    assert default._commands.limits == EgoLimits()
+
+
 @pytest.mark.sumo
 def test_lat_accel_speed_holds_a_target_speed_and_the_circle_in_sumo(env_factory) -> None:
     """Outputs chosen by hand (the circle's lateral acceleration v^2 kappa plus a lane-offset

@@ -5,6 +5,7 @@ from __future__ import annotations
 import shutil
 import textwrap
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -533,6 +534,9 @@ def test_the_vehicle_table_is_the_ego_car_for_the_env_and_the_controllers(tmp_pa
         want = 0.366519 if lock is None else lock
         assert scenario.vehicle.max_wheel_angle == want
         assert shield.limits.max_wheel_angle_rad == want  # type: ignore[attr-defined]
+        learner: Any = make_controller_for(scenario, "ddpg+shield", policy_path=None)
+        assert learner.limits.max_wheel_angle_rad == want  # the layer's model of the car
+        assert learner.inner._commands.limits.max_wheel_angle_rad == want  # the policy's
         env = make_env_for(scenario, ConstantController(1.0, 0.0))
         try:
             assert env.params == scenario.vehicle

@@ -60,11 +60,14 @@ _PART_WEIGHTS: dict[str, Weights] = {
 }
 
 
-def _load_ddpg(policy_path: str | os.PathLike[str] | None) -> Controller:
-    """Load the DDPG policy; None loads the shipped default policy."""
+def _load_ddpg(
+    policy_path: str | os.PathLike[str] | None, vehicle: VehicleLike | EgoLimits | None
+) -> Controller:
+    """Load the DDPG policy (None: the shipped default policy) for the car ``vehicle``."""
     from drl_safety.controllers.ddpg_policy import DDPGPolicy
 
-    policy: Controller = DDPGPolicy.load(None if policy_path is None else Path(policy_path))
+    path = None if policy_path is None else Path(policy_path)
+    policy: Controller = DDPGPolicy.load(path, vehicle=vehicle)
     return policy
 
 
@@ -79,7 +82,7 @@ def _wrapped(
     **inner_kwargs: Any,
 ) -> Controller:
     """``inner_name`` built by :func:`make_controller`, inside the layer named by ``suffix``."""
-    inner = make_controller(inner_name, step_s=step_s, **inner_kwargs)
+    inner = make_controller(inner_name, step_s=step_s, vehicle=vehicle, **inner_kwargs)
     if suffix == SAFE_SPEED_SUFFIX:
         return SumoSafeSpeedCap(inner, vehicle, step_length_s=step_s)
     tracking = inner_kwargs.get("tracking")
@@ -137,7 +140,7 @@ def make_controller(
                 step_s=step_s,
             )
     if name == "ddpg":
-        return _load_ddpg(policy_path)
+        return _load_ddpg(policy_path, vehicle)
     if name == "apf":
         return ApfController(apf)
     if name == "tracking":
@@ -146,10 +149,10 @@ def make_controller(
         weights = (BlendConfig() if blend is None else blend).safety_only()
         return Blend(None, weights, apf, tracking, name="apf+tracking")
     if name == "blend":
-        part = _load_ddpg(policy_path) if learning is None else learning
+        part = _load_ddpg(policy_path, vehicle) if learning is None else learning
         return Blend(part, blend, apf, tracking, name="blend")
     if name == "adaptive":
-        part = _load_ddpg(policy_path) if learning is None else learning
+        part = _load_ddpg(policy_path, vehicle) if learning is None else learning
         return AdaptiveBlend(part, blend, adaptive, apf, tracking, name="adaptive", step_s=step_s)
     if name in ("sumo", "sumo-ego-accel"):
         from drl_safety.controllers.sumo import SumoDriverController

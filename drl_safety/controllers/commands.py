@@ -31,7 +31,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from drl_safety.config import Config, param
-from drl_safety.controllers.shield import EgoLimits, ego_state, wheel_angle_for
+from drl_safety.controllers.shield import EgoLimits, VehicleLike, ego_state, wheel_angle_for
 from drl_safety.errors import ConfigError
 
 ACTION_MODES = ("direct", "lat_accel_speed")
@@ -116,11 +116,17 @@ class LatAccelSpeedCommands:
 
 
 def make_commands(
-    mode: str, cfg: LatAccelSpeedConfig | None = None
+    mode: str,
+    cfg: LatAccelSpeedConfig | None = None,
+    vehicle: EgoLimits | VehicleLike | None = None,
 ) -> LatAccelSpeedCommands | None:
-    """The converter of action mode ``mode`` (None: ``direct``, the outputs are the commands)."""
+    """The converter of action mode ``mode`` (None: ``direct``, the outputs are the commands)
+    for the car ``vehicle`` (its ``VehicleParams`` or limits; None: the default car): a wheel
+    angle is a share of *its* lock, an acceleration of *its* drive and brakes."""
     check_action_mode(mode)
-    return None if mode == "direct" else LatAccelSpeedCommands(cfg=cfg)
+    if mode == "direct":
+        return None
+    return LatAccelSpeedCommands(EgoLimits.of(vehicle), cfg)
 
 
 __all__ = [

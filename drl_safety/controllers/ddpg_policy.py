@@ -88,8 +88,11 @@ class DDPGPolicy:
         obs_dim: int,
         spec: Mapping[str, Any] | None = None,
         source: str = "<memory>",
+        vehicle: Any = None,
     ) -> None:
-        """``weights``: (W (out, in), b (out,), activation) per layer, applied in order."""
+        """``weights``: (W (out, in), b (out,), activation) per layer, applied in order.
+        ``vehicle``: the car it drives (``VehicleParams`` or ``EgoLimits``; None: the default
+        car), whose lock and drive its action mode's commands are shares of."""
         self.obs_keys = tuple(obs_keys) if obs_keys is not None else None
         self.obs_dim = int(obs_dim)
         self.spec = dict(spec or {})
@@ -113,7 +116,7 @@ class DDPGPolicy:
             )
         except ConfigError as exc:
             raise CheckpointError(f"{source}: policy.json: {exc}") from None
-        self._commands = make_commands(self.action_mode, action_cfg)
+        self._commands = make_commands(self.action_mode, action_cfg, vehicle)
         if self._commands is not None and self.obs_keys is None:
             raise CheckpointError(
                 f"{source}: action_mode {self.action_mode!r} needs an observation dict "
@@ -121,8 +124,9 @@ class DDPGPolicy:
             )
 
     @classmethod
-    def load(cls, path: str | Path | None = None) -> DDPGPolicy:
-        """Load an exported policy folder (or its ``policy.json``); None = the shipped policy.
+    def load(cls, path: str | Path | None = None, vehicle: Any = None) -> DDPGPolicy:
+        """Load an exported policy folder (or its ``policy.json``); None = the shipped policy;
+        ``vehicle``: the car it is to drive (see ``__init__``).
 
         Raises:
             CheckpointError: the folder/files are missing, malformed, of another format or
@@ -183,6 +187,7 @@ class DDPGPolicy:
             obs_dim=int(spec["obs_dim"]),
             spec=spec,
             source=str(folder),
+            vehicle=vehicle,
         )
 
     def reset(self, seed: int | None = None) -> None:

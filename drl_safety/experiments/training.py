@@ -435,7 +435,7 @@ def make_env(
         from drl_safety.world.road_networks import resolve_net
 
         action_cfg = LatAccelSpeedConfig.from_dict(action_config or {}, "train", "action_")
-        commands = make_commands(action_mode, action_cfg)
+        make_commands(action_mode, action_cfg)  # checks the mode before any env is built
 
         def make(
             net: str, overrides: Mapping[str, Any], shielded: bool = True
@@ -444,6 +444,8 @@ def make_env(
             env = gym.make(env_id, net_file=str(resolve_net(net)), **options)
             if shield and shielded:
                 env = ShieldedActions(env, intervention_penalty, shield_scope)
+            car = env.unwrapped.params  # type: ignore[attr-defined]
+            commands = make_commands(action_mode, action_cfg, car)
             return env if commands is None else CommandActions(env, commands)
 
         env = make(net, {})
