@@ -13,12 +13,15 @@ from __future__ import annotations
 import json
 from collections.abc import Mapping, Sequence
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from drl_safety.errors import CheckpointError, ConfigError
 from drl_safety.paths import DEFAULT_POLICY_DIR
+
+if TYPE_CHECKING:
+    from drl_safety.controllers.shield import EgoLimits, VehicleLike
 
 POLICY_FORMAT = "drl_safety.ddpg.policy"
 POLICY_VERSION = 1
@@ -88,7 +91,7 @@ class DDPGPolicy:
         obs_dim: int,
         spec: Mapping[str, Any] | None = None,
         source: str = "<memory>",
-        vehicle: Any = None,
+        vehicle: EgoLimits | VehicleLike | None = None,
     ) -> None:
         """``weights``: (W (out, in), b (out,), activation) per layer, applied in order.
         ``vehicle``: the car it drives (``VehicleParams`` or ``EgoLimits``; None: the default
@@ -124,7 +127,9 @@ class DDPGPolicy:
             )
 
     @classmethod
-    def load(cls, path: str | Path | None = None, vehicle: Any = None) -> DDPGPolicy:
+    def load(
+        cls, path: str | Path | None = None, vehicle: EgoLimits | VehicleLike | None = None
+    ) -> DDPGPolicy:
         """Load an exported policy folder (or its ``policy.json``); None = the shipped policy;
         ``vehicle``: the car it is to drive (see ``__init__``).
 

@@ -429,13 +429,14 @@ def make_env(
         from drl_safety.controllers.commands import (
             ACTION_NAMES,
             LatAccelSpeedConfig,
+            check_action_mode,
             make_commands,
         )
         from drl_safety.env import sensors
         from drl_safety.world.road_networks import resolve_net
 
         action_cfg = LatAccelSpeedConfig.from_dict(action_config or {}, "train", "action_")
-        make_commands(action_mode, action_cfg)  # checks the mode before any env is built
+        check_action_mode(action_mode)  # before any env is built
 
         def make(
             net: str, overrides: Mapping[str, Any], shielded: bool = True
