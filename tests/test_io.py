@@ -208,15 +208,18 @@ def test_sigkill_at_random_instants_never_leaves_a_partial_row(tmp_path: Path) -
     size = 2000  # rows of ~10 kB: a kill can land inside a write as well as in fsync
     total = 0
     for _ in range(5):
+        # Unbuffered bytes: a buffered readline could swallow the child's first "begun" line,
+        # which communicate() (reading the raw pipe) then never sees.
         proc = subprocess.Popen(
             [sys.executable, "-c", CHILD, str(path), str(size)],
             stdout=subprocess.PIPE,
-            text=True,
+            bufsize=0,
         )
-        assert proc.stdout is not None and proc.stdout.readline() == "ready\n"
+        assert proc.stdout is not None and proc.stdout.readline() == b"ready\n"
         time.sleep(rng.uniform(0.02, 0.3))
         proc.send_signal(signal.SIGKILL)
-        out, _ = proc.communicate(timeout=30)
+        raw, _ = proc.communicate(timeout=30)
+        out = raw.decode()
         begun = int(out.split()[-1]) if out.split() else total
         assert begun > total or not out.split()
         total = _check_file(path, begun, size)
