@@ -57,6 +57,59 @@ def test_speed_output_is_a_target_over_the_limit_held_proportionally() -> None:
     assert c.acceleration(u, 20.0, 25.0) == pytest.approx(-1.5 / 0.4821 / 20.0, abs=2e-4)
 
 
+def test_curve_speed_cap_by_hand() -> None:
+    from drl_safety.controllers.commands import LatAccelSpeedConfig
+
+    c = LatAccelSpeedCommands(LIM, LatAccelSpeedConfig(curve_lat_accel_fraction=0.5))
+    # a_lat = 0.5 x 7.848 = 3.924 m/s^2. R 100 m seen at the 100 m sample: the curve may begin
+    # right after the 50 m sample; at 15 m/s the speed law lags by 15 / 1.5 = 10 m, so 40 m at
+    # 2 m/s^2: sqrt(3.924 x 100 + 2 x 2 x 40) = sqrt(552.4) = 23.5032 m/s.
+    assert c.curve_speed(np.array([0.0, 0.0, 0.0, 0.01, 0.0]), 15.0) == pytest.approx(
+        23.5032, abs=1e-4
+    )
+    # R 50 m (either sign) under the car: sqrt(3.924 x 50) = 14.0071 m/s, the tighter wins.
+    assert c.curve_speed(np.array([-0.02, 0.0, 0.0, 0.01, 0.0]), 15.0) == pytest.approx(
+        14.0071, abs=1e-4
+    )
+    assert c.curve_speed(np.zeros(5), 15.0) == math.inf  # straight: no cap
+    obs = {
+        "speedX": np.array([15.0]),
+        "speedY": np.array([0.0]),
+        "laneHeadingError": np.array([0.0]),
+        "laneOffset": np.array([0.0]),
+        "laneWidth": np.array([3.5]),
+        "speedLimit": np.array([25.0]),
+        "curvatureAhead": np.array([0.0, 0.0, 0.0, 0.01, 0.0]),
+    }
+    # Output +1 asks for 27.5 m/s; capped at 23.5032: 1.5 x 8.5032 = 12.75 m/s^2, full throttle.
+    assert c(np.array([0.0, 1.0]), obs)[1] == 1.0
+    # Under the car: capped at 14.0071, 1.5 x 0.9929 = 1.49 m/s^2 of braking asked.
+    obs["curvatureAhead"] = np.array([0.02, 0.02, 0.0, 0.0, 0.0])
+    assert c(np.array([0.0, 1.0]), obs)[1] == pytest.approx(
+        c.acceleration(1.0, 15.0, 25.0, 14.0071), abs=1e-5
+    )
+    assert c(np.array([0.0, 1.0]), obs)[1] < 0.0
+    # A target already below the cap is the learner's own; off (the default) ignores curves.
+    slow = 2.0 * 10.0 / 27.5 - 1.0
+    assert (
+        c(np.array([0.0, slow]), obs)[1]
+        == LatAccelSpeedCommands(LIM)(np.array([0.0, slow]), obs)[1]
+    )
+    assert LatAccelSpeedCommands(LIM)(np.array([0.0, 1.0]), obs)[1] == 1.0
+    del obs["curvatureAhead"]
+    with pytest.raises(KeyError, match="curvatureAhead"):
+        c(np.array([0.0, 1.0]), obs)
+    with pytest.raises(ConfigError, match="curve_lat_accel_fraction"):
+        LatAccelSpeedConfig(curve_lat_accel_fraction=1.5)
+    with pytest.raises(ConfigError, match=r"action_curve_lat_accel_fraction.*lat_accel_speed"):
+        TrainConfig(action_curve_lat_accel_fraction=0.7)
+    on = TrainConfig(action_mode="lat_accel_speed", action_curve_lat_accel_fraction=0.7)
+    assert on.action_config["curve_lat_accel_fraction"] == 0.7
+    assert (
+        "curve_lat_accel_fraction" not in TrainConfig(action_mode="lat_accel_speed").action_config
+    )
+
+
 def test_modes_are_checked_by_name() -> None:
     assert check_action_mode("direct") == "direct" and "lat_accel_speed" in ACTION_MODES
     with pytest.raises(ConfigError, match=r"action_mode.*steer_angle"):
@@ -163,6 +216,36 @@ def test_lat_accel_speed_holds_a_target_speed_and_the_circle_in_sumo(env_factory
             break
     assert np.median(speeds[-200:]) == pytest.approx(0.9, abs=0.02)
     assert max(offsets[-200:]) < 0.3
+
+
+@pytest.mark.sumo
+def test_curve_speed_cap_holds_the_circle_at_its_share_of_the_grip_in_sumo(env_factory) -> None:
+    """Output +1 asks for the limit (13.89 m/s, 0.25 of the grip on the R 100 m circle); with
+    the cap at 0.15 of the cornering limit the car settles at sqrt(0.15 a_max / kappa) instead,
+    kappa the lane's own curvature from ``curvatureAhead`` (about 10.9 m/s)."""
+    pytest.importorskip("libsumo")
+    from drl_safety.controllers.commands import LatAccelSpeedConfig
+
+    env = env_factory("circle", ego_speed=5.0, max_steps=600)
+    cfg = LatAccelSpeedConfig(speed_ratio_max=1.0, curve_lat_accel_fraction=0.15)
+    commands = LatAccelSpeedCommands(LIM, cfg)
+    obs, _ = env.reset(seed=0)
+    speeds, expected = [], []
+    for _ in range(600):
+        v = float(obs["speedX"][0])
+        kappa = float(obs["curvatureAhead"][0])
+        heading = -float(obs["laneHeadingError"][0])
+        a = v * v * kappa - 1.0 * float(obs["laneOffset"][0]) - 4.0 * v * math.sin(heading)
+        obs, _, terminated, truncated, info = env.step(
+            commands([a / LIM.lateral_accel_max_mps2, 1.0], obs)
+        )
+        assert not terminated, info.get("termination")
+        speeds.append(float(obs["speedX"][0]))
+        expected.append(math.sqrt(0.15 * LIM.lateral_accel_max_mps2 / abs(kappa)))
+        if truncated:
+            break
+    assert np.median(speeds[-200:]) == pytest.approx(np.median(expected[-200:]), rel=0.03)
+    assert np.median(speeds[-200:]) < 0.85 * float(obs["speedLimit"][0])
 
 
 @pytest.mark.sumo

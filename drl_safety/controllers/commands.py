@@ -12,7 +12,12 @@
   is a **target speed** ``(1 + u1) / 2 * speed_ratio_max`` times the lane's ``speedLimit``,
   held by a proportional law ``speed_gain_per_s * (v_target - v)`` converted to a throttle
   fraction of the full-throttle bound or to the brake command that gives at least that
-  deceleration (the shield's own conversion).
+  deceleration (the shield's own conversion). Optionally (``curve_lat_accel_fraction`` > 0,
+  off by default) the target is also capped by the **curve speed** of the map's
+  ``curvatureAhead``: at most ``sqrt(f a_max / |kappa|)`` in each curve seen ahead, reached by
+  braking at ``curve_decel_mps2`` (:meth:`LatAccelSpeedCommands.curve_speed`), as a production
+  car's curve-speed assistant caps its cruise control; the learner still chooses any speed
+  below it and does all the steering.
 
 Why the second mode: with ``direct``, the steering that matters at highway speed is a sliver of
 the output range (at 30 m/s a command of 0.1 asks for 12 m/s^2, past the grip), so the actor's
@@ -25,6 +30,7 @@ set-points); the vehicle's response (lag, saturation, slip) is still the env's, 
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping
 from dataclasses import dataclass
 
@@ -32,6 +38,7 @@ import numpy as np
 
 from drl_safety.config import Config, param
 from drl_safety.controllers.shield import EgoLimits, VehicleLike, ego_state, wheel_angle_for
+from drl_safety.env.sensors import CURVATURE_AHEAD_M
 from drl_safety.errors import ConfigError
 
 ACTION_MODES = ("direct", "lat_accel_speed")
@@ -69,6 +76,20 @@ class LatAccelSpeedConfig(Config):
         "model's cornering limit (that model overstates what saturating tyres give: at 1.25 "
         "the env's car reaches 93-95 % of its grip, the shield's grip rule)",
     )
+    curve_lat_accel_fraction: float = param(
+        0.0,
+        ge=0.0,
+        le=1.0,
+        help="0: off; else the target speed is capped so that every curve of curvatureAhead "
+        "needs at most this share of the cornering limit (the curve-speed cap)",
+    )
+    curve_decel_mps2: float = param(
+        2.0,
+        gt=0.0,
+        le=10.0,
+        unit="m/s^2",
+        help="the curve-speed cap's braking towards a curve ahead",
+    )
 
 
 class LatAccelSpeedCommands:
@@ -92,10 +113,39 @@ class LatAccelSpeedCommands:
         u = min(max(u_speed, -1.0), 1.0)
         return 0.5 * (1.0 + u) * self.cfg.speed_ratio_max * speed_limit_mps
 
-    def acceleration(self, u_speed: float, v_mps: float, speed_limit_mps: float) -> float:
+    def curve_speed(self, curvature_ahead: np.ndarray, v_mps: float) -> float:
+        """The curve-speed cap [m/s] for the ``curvatureAhead`` values (signed, 1/m, at
+        :data:`~drl_safety.env.sensors.CURVATURE_AHEAD_M`); inf when it is off.
+
+        A curve seen at sample ``i`` may begin anywhere after sample ``i - 1``, so it is taken
+        to begin there (at 0 m for the first), less the distance the proportional speed law
+        lags by (``v / speed_gain_per_s``): the cap is the least over the samples of
+        ``sqrt(v_i^2 + 2 b max(d_{i-1} - v / k, 0))``, ``v_i = sqrt(f a_max / |kappa_i|)``."""
+        f = self.cfg.curve_lat_accel_fraction
+        if f <= 0.0:
+            return math.inf
+        a_lat = f * self.limits.lateral_accel_max_mps2
+        lag_m = v_mps / self.cfg.speed_gain_per_s
+        cap = math.inf
+        before = 0.0
+        for kappa, d in zip(
+            np.asarray(curvature_ahead, float).ravel(), CURVATURE_AHEAD_M, strict=True
+        ):
+            if abs(kappa) > 1e-9:
+                dist = max(before - lag_m, 0.0)
+                cap = min(
+                    cap, math.sqrt(a_lat / abs(kappa) + 2.0 * self.cfg.curve_decel_mps2 * dist)
+                )
+            before = d
+        return cap
+
+    def acceleration(
+        self, u_speed: float, v_mps: float, speed_limit_mps: float, cap_mps: float = math.inf
+    ) -> float:
         """Acceleration command in [-1, 1]: throttle fraction or brake command for the
-        proportional law towards :meth:`target_speed`."""
-        want = self.cfg.speed_gain_per_s * (self.target_speed(u_speed, speed_limit_mps) - v_mps)
+        proportional law towards :meth:`target_speed`, at most ``cap_mps``."""
+        target = min(self.target_speed(u_speed, speed_limit_mps), cap_mps)
+        want = self.cfg.speed_gain_per_s * (target - v_mps)
         lim = self.limits
         if want < 0.0:
             return -lim.brake_command(-want)
@@ -104,13 +154,22 @@ class LatAccelSpeedCommands:
 
     def __call__(self, action: np.ndarray, obs: Mapping[str, np.ndarray]) -> np.ndarray:
         """The env command (2,) float32 for the policy output ``action`` in observation
-        ``obs`` (reads ``speedX``, ``speedY``, ``laneHeadingError`` and ``speedLimit``)."""
+        ``obs`` (reads ``speedX``, ``speedY``, ``laneHeadingError``, ``speedLimit`` and, with the
+        curve-speed cap, ``curvatureAhead``)."""
         a = np.asarray(action, dtype=np.float64).reshape(-1)
         if a.shape != (2,) or not np.all(np.isfinite(a)):
             raise ValueError(f"action {action!r}: expected 2 finite values")
         ego = ego_state(obs)
+        cap = math.inf
+        if self.cfg.curve_lat_accel_fraction > 0.0:
+            if "curvatureAhead" not in obs:
+                raise KeyError("the curve-speed cap needs the curvatureAhead observation key")
+            cap = self.curve_speed(obs["curvatureAhead"], ego.speed)
         return np.array(
-            [self.steering(a[0], ego.speed), self.acceleration(a[1], ego.speed, ego.speed_limit)],
+            [
+                self.steering(a[0], ego.speed),
+                self.acceleration(a[1], ego.speed, ego.speed_limit, cap),
+            ],
             dtype=np.float32,
         )
 

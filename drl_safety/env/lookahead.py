@@ -19,11 +19,10 @@ import math
 import numpy as np
 from numpy.typing import NDArray
 
+from drl_safety.env.sensors import CURVATURE_AHEAD_M
 from drl_safety.world.geometry import interp_at
 from drl_safety.world.road import Road, Route
 
-CURVATURE_AHEAD_M: tuple[float, ...] = (0.0, 25.0, 50.0, 100.0, 150.0)
-"""Look-ahead distances of the ``curvatureAhead`` values [m of route ahead of the car centre]."""
 PROFILE_STEP_M = 2.0  # sampling of a profile [m]
 CURVATURE_WINDOW_M = 10.0  # heading change over this much path, centred [m]
 CURVATURE_MAX = 0.05  # [1/m] clip (R 20 m): where a lane index's lane jumps sideways between

@@ -111,6 +111,10 @@ PATH_AHEAD_KEY = "pathAhead"
 PATH_AHEAD_M: tuple[float, ...] = (2.0, 3.0, 4.0, 5.0, 6.0, 8.0, 10.0, 14.0)
 PATH_AHEAD_SHAPE = (len(PATH_AHEAD_M), 2)
 
+CURVATURE_AHEAD_M: tuple[float, ...] = (0.0, 25.0, 50.0, 100.0, 150.0)
+"""Look-ahead distances of the ``curvatureAhead`` values [m of route ahead of the car centre]
+(:mod:`drl_safety.env.lookahead` computes them)."""
+
 # Observation keys and their (size, low, high, normalising scale) for the flat vector; a key of
 # OBS_SHAPES has that shape (``size`` values in all, flattened row by row).
 OBS_LAYOUT: dict[str, tuple[int, float, float, float]] = {
@@ -128,8 +132,8 @@ OBS_LAYOUT: dict[str, tuple[int, float, float, float]] = {
     "laneWidth": (1, 0.0, np.inf, 3.2),
     "speedLimit": (1, 0.0, np.inf, 50.0),
     "sumoSafeSpeed": (1, 0.0, np.inf, 50.0),
-    # curvature [1/m] of the route lane at 0, 25, 50, 100, 150 m ahead (env.lookahead)
-    "curvatureAhead": (5, -np.inf, np.inf, 0.02),
+    # curvature [1/m] of the route lane at CURVATURE_AHEAD_M ahead (env.lookahead)
+    "curvatureAhead": (len(CURVATURE_AHEAD_M), -np.inf, np.inf, 0.02),
     # speedX over the lane's limit (1.0: at the limit) and the lateral acceleration
     # speedX^2 * curvatureAhead would need, over the car's steady grip (signed, left +)
     "speedRatio": (1, -np.inf, np.inf, 1.0),

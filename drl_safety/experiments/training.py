@@ -194,6 +194,14 @@ class TrainConfig(Config):
         "the cornering limit of the linear single-track model (1.25: what the shield's grip rule "
         "allows, where the env's car, its tyres saturating, reaches 93-95 % of its grip)",
     )
+    action_curve_lat_accel_fraction: float = param(
+        0.0,
+        ge=0.0,
+        le=1.0,
+        help="lat_accel_speed: 0 (off) or the curve-speed cap, the share of the cornering limit "
+        "the curves of curvatureAhead may need at the target speed (the learner's target is "
+        "capped there, braking towards a curve at 2 m/s^2)",
+    )
 
     shield: bool = param(
         False,
@@ -219,10 +227,13 @@ class TrainConfig(Config):
         """The action mode's gains, as recorded in policy.json (``action_config``)."""
         if self.action_mode == "direct":
             return {}
-        return {
+        cfg: dict[str, Any] = {
             "speed_ratio_max": self.action_speed_ratio_max,
             "lat_accel_fraction": self.action_lat_accel_fraction,
         }
+        if self.action_curve_lat_accel_fraction > 0.0:  # recorded only where on: older runs' match
+            cfg["curve_lat_accel_fraction"] = self.action_curve_lat_accel_fraction
+        return cfg
 
     def check(self) -> None:
         from drl_safety.controllers.commands import ACTION_MODES
@@ -237,6 +248,8 @@ class TrainConfig(Config):
             raise self.fail("shield_scope", "needs shield = true")
         if self.action_mode not in ACTION_MODES:
             raise self.fail("action_mode", f"unknown action mode; known: {list(ACTION_MODES)}")
+        if self.action_curve_lat_accel_fraction > 0.0 and self.action_mode != "lat_accel_speed":
+            raise self.fail("action_curve_lat_accel_fraction", "needs action_mode lat_accel_speed")
 
         if self.obs_preset not in OBS_PRESETS:
             raise self.fail(
