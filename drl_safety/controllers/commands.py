@@ -18,6 +18,12 @@
   braking at ``curve_decel_mps2`` (:meth:`LatAccelSpeedCommands.curve_speed`), as a production
   car's curve-speed assistant caps its cruise control; the learner still chooses any speed
   below it and does all the steering.
+  Optionally too (``curvature_feedforward``, off by default) output 0 is a lateral acceleration
+  *on top of* what the lane's curvature under the car needs, ``v^2 kappa_0`` (the first
+  ``curvatureAhead`` value), the sum clipped to ``+-lat_accel_fraction a_max``: output 0 then
+  follows the lane's curve and the learner does the feedback (offset, heading, corrections),
+  as a lane-keeping controller adds its feedback to a curvature feed-forward (a residual
+  action, Silver et al. 2018, "Residual Policy Learning").
 
 Why the second mode: with ``direct``, the steering that matters at highway speed is a sliver of
 the output range (at 30 m/s a command of 0.1 asks for 12 m/s^2, past the grip), so the actor's
@@ -90,6 +96,11 @@ class LatAccelSpeedConfig(Config):
         unit="m/s^2",
         help="the curve-speed cap's braking towards a curve ahead",
     )
+    curvature_feedforward: bool = param(
+        False,
+        help="output 0 adds to the lateral acceleration v^2 kappa the lane's curvature under the "
+        "car needs (the sum clipped to +-lat_accel_fraction of the cornering limit)",
+    )
 
 
 class LatAccelSpeedCommands:
@@ -101,10 +112,14 @@ class LatAccelSpeedCommands:
         self.limits = EgoLimits() if limits is None else limits
         self.cfg = LatAccelSpeedConfig() if cfg is None else cfg
 
-    def steering(self, u_lat: float, v_mps: float) -> float:
-        """Steering command in [-1, 1] for output ``u_lat`` at speed ``v_mps``."""
+    def steering(self, u_lat: float, v_mps: float, feedforward_mps2: float = 0.0) -> float:
+        """Steering command in [-1, 1] for output ``u_lat`` at speed ``v_mps``, on top of the
+        lateral acceleration ``feedforward_mps2`` (the sum clipped to the output's range)."""
         lim = self.limits
-        a = min(max(u_lat, -1.0), 1.0) * self.cfg.lat_accel_fraction * lim.lateral_accel_max_mps2
+        a_max = self.cfg.lat_accel_fraction * lim.lateral_accel_max_mps2
+        a = min(max(u_lat, -1.0), 1.0) * a_max
+        if feedforward_mps2:
+            a = min(max(a + feedforward_mps2, -a_max), a_max)
         delta = wheel_angle_for(max(v_mps, 1.0), a, lim)
         return min(max(delta / lim.max_wheel_angle_rad, -1.0), 1.0)
 
@@ -155,19 +170,26 @@ class LatAccelSpeedCommands:
     def __call__(self, action: np.ndarray, obs: Mapping[str, np.ndarray]) -> np.ndarray:
         """The env command (2,) float32 for the policy output ``action`` in observation
         ``obs`` (reads ``speedX``, ``speedY``, ``laneHeadingError``, ``speedLimit`` and, with the
-        curve-speed cap, ``curvatureAhead``)."""
+        curve-speed cap or the feed-forward, ``curvatureAhead``)."""
         a = np.asarray(action, dtype=np.float64).reshape(-1)
         if a.shape != (2,) or not np.all(np.isfinite(a)):
             raise ValueError(f"action {action!r}: expected 2 finite values")
         ego = ego_state(obs)
-        cap = math.inf
-        if self.cfg.curve_lat_accel_fraction > 0.0:
+        cap, feedforward = math.inf, 0.0
+        if self.cfg.curve_lat_accel_fraction > 0.0 or self.cfg.curvature_feedforward:
             if "curvatureAhead" not in obs:
-                raise KeyError("the curve-speed cap needs the curvatureAhead observation key")
-            cap = self.curve_speed(obs["curvatureAhead"], ego.speed)
+                raise KeyError(
+                    "the curve-speed cap and the curvature feed-forward need the "
+                    "curvatureAhead observation key"
+                )
+            curvature = np.asarray(obs["curvatureAhead"], dtype=np.float64).ravel()
+            if self.cfg.curve_lat_accel_fraction > 0.0:
+                cap = self.curve_speed(curvature, ego.speed)
+            if self.cfg.curvature_feedforward:
+                feedforward = ego.v_long * ego.v_long * float(curvature[0])
         return np.array(
             [
-                self.steering(a[0], ego.speed),
+                self.steering(a[0], ego.speed, feedforward),
                 self.acceleration(a[1], ego.speed, ego.speed_limit, cap),
             ],
             dtype=np.float32,

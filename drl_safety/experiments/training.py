@@ -202,6 +202,11 @@ class TrainConfig(Config):
         "the curves of curvatureAhead may need at the target speed (the learner's target is "
         "capped there, braking towards a curve at 2 m/s^2)",
     )
+    action_curvature_feedforward: bool = param(
+        False,
+        help="lat_accel_speed: the lateral output adds to what the lane's curvature under the "
+        "car needs (v^2 kappa), a residual on a curvature feed-forward",
+    )
 
     shield: bool = param(
         False,
@@ -233,6 +238,8 @@ class TrainConfig(Config):
         }
         if self.action_curve_lat_accel_fraction > 0.0:  # recorded only where on: older runs' match
             cfg["curve_lat_accel_fraction"] = self.action_curve_lat_accel_fraction
+        if self.action_curvature_feedforward:
+            cfg["curvature_feedforward"] = True
         return cfg
 
     def check(self) -> None:
@@ -248,8 +255,9 @@ class TrainConfig(Config):
             raise self.fail("shield_scope", "needs shield = true")
         if self.action_mode not in ACTION_MODES:
             raise self.fail("action_mode", f"unknown action mode; known: {list(ACTION_MODES)}")
-        if self.action_curve_lat_accel_fraction > 0.0 and self.action_mode != "lat_accel_speed":
-            raise self.fail("action_curve_lat_accel_fraction", "needs action_mode lat_accel_speed")
+        for key in ("action_curve_lat_accel_fraction", "action_curvature_feedforward"):
+            if getattr(self, key) and self.action_mode != "lat_accel_speed":
+                raise self.fail(key, "needs action_mode lat_accel_speed")
 
         if self.obs_preset not in OBS_PRESETS:
             raise self.fail(
