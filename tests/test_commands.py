@@ -110,6 +110,36 @@ def test_curve_speed_cap_by_hand() -> None:
     )
 
 
+def test_curvature_feedforward_by_hand() -> None:
+    from drl_safety.controllers.commands import LatAccelSpeedConfig
+
+    c = LatAccelSpeedCommands(LIM, LatAccelSpeedConfig(curvature_feedforward=True))
+    plain = LatAccelSpeedCommands(LIM)
+    obs = {
+        "speedX": np.array([20.0]),
+        "speedY": np.array([0.0]),
+        "laneHeadingError": np.array([0.0]),
+        "laneOffset": np.array([0.0]),
+        "laneWidth": np.array([3.5]),
+        "speedLimit": np.array([25.0]),
+        "curvatureAhead": np.array([0.01, 0.0, 0.0, 0.0, 0.0]),
+    }
+    # R 100 m at 20 m/s needs 4 m/s^2: output 0 asks for exactly that, as a plain output of
+    # 4 / 7.848 = 0.50968 would.
+    assert c(np.array([0.0, 0.0]), obs)[0] == pytest.approx(
+        plain(np.array([4.0 / 7.848, 0.0]), obs)[0], abs=1e-6
+    )
+    # Output +0.5 adds 3.924: 7.924 is clipped to the output's range, 7.848 (plain +1).
+    assert c(np.array([0.5, 0.0]), obs)[0] == pytest.approx(plain(np.array([1.0, 0.0]), obs)[0])
+    # On a straight it is the plain mode.
+    obs["curvatureAhead"] = np.zeros(5)
+    assert c(np.array([0.3, 0.0]), obs)[0] == plain(np.array([0.3, 0.0]), obs)[0]
+    with pytest.raises(ConfigError, match=r"action_curvature_feedforward.*lat_accel_speed"):
+        TrainConfig(action_curvature_feedforward=True)
+    on = TrainConfig(action_mode="lat_accel_speed", action_curvature_feedforward=True)
+    assert on.action_config["curvature_feedforward"] is True
+
+
 def test_modes_are_checked_by_name() -> None:
     assert check_action_mode("direct") == "direct" and "lat_accel_speed" in ACTION_MODES
     with pytest.raises(ConfigError, match=r"action_mode.*steer_angle"):
@@ -246,6 +276,37 @@ def test_curve_speed_cap_holds_the_circle_at_its_share_of_the_grip_in_sumo(env_f
             break
     assert np.median(speeds[-200:]) == pytest.approx(np.median(expected[-200:]), rel=0.03)
     assert np.median(speeds[-200:]) < 0.85 * float(obs["speedLimit"][0])
+
+
+@pytest.mark.sumo
+def test_curvature_feedforward_leaves_only_the_feedback_to_the_output_in_sumo(env_factory) -> None:
+    """The circle test's law without its v^2 kappa term: with the feed-forward, the offset and
+    heading feedback alone hold the R 100 m circle within 0.4 m of the lane centre (0.29 seen); without
+    it
+    the same outputs leave the lane (the curve needs 1.9 m/s^2 the feedback does not ask for)."""
+    pytest.importorskip("libsumo")
+    from drl_safety.controllers.commands import LatAccelSpeedConfig
+
+    worst = {}
+    for ff in (True, False):
+        env = env_factory("circle", ego_speed=5.0, max_steps=400)
+        commands = LatAccelSpeedCommands(LIM, LatAccelSpeedConfig(curvature_feedforward=ff))
+        obs, _ = env.reset(seed=0)
+        u_speed = 2.0 * 0.9 / commands.cfg.speed_ratio_max - 1.0
+        offsets = []
+        for _ in range(400):
+            v = float(obs["speedX"][0])
+            heading = -float(obs["laneHeadingError"][0])
+            a = -1.0 * float(obs["laneOffset"][0]) - 4.0 * v * math.sin(heading)
+            obs, _, terminated, truncated, _ = env.step(
+                commands([a / LIM.lateral_accel_max_mps2, u_speed], obs)
+            )
+            offsets.append(abs(float(obs["laneOffset"][0])))
+            if terminated or truncated:
+                break
+        worst[ff] = max(offsets[-200:])
+    assert worst[True] < 0.4
+    assert worst[False] > 1.0
 
 
 @pytest.mark.sumo
