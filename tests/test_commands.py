@@ -281,9 +281,9 @@ def test_curve_speed_cap_holds_the_circle_at_its_share_of_the_grip_in_sumo(env_f
 @pytest.mark.sumo
 def test_curvature_feedforward_leaves_only_the_feedback_to_the_output_in_sumo(env_factory) -> None:
     """The circle test's law without its v^2 kappa term: with the feed-forward, the offset and
-    heading feedback alone hold the R 100 m circle within 0.4 m of the lane centre (0.29 seen); without
-    it
-    the same outputs leave the lane (the curve needs 1.9 m/s^2 the feedback does not ask for)."""
+    heading feedback alone hold the R 100 m circle within 0.4 m of the lane centre (0.29
+    seen); without it the same outputs run 1.26 m off it (the curve needs 1.9 m/s^2 that the
+    feedback does not ask for)."""
     pytest.importorskip("libsumo")
     from drl_safety.controllers.commands import LatAccelSpeedConfig
 
