@@ -57,6 +57,19 @@ def test_speed_output_is_a_target_over_the_limit_held_proportionally() -> None:
     assert c.acceleration(u, 20.0, 25.0) == pytest.approx(-1.5 / 0.4821 / 20.0, abs=2e-4)
 
 
+def _straight_lane_obs(speed: float, curvature_ahead: list[float]) -> dict[str, np.ndarray]:
+    """A car at ``speed`` on its lane centre, heading along it, under a 25 m/s limit."""
+    return {
+        "speedX": np.array([speed]),
+        "speedY": np.array([0.0]),
+        "laneHeadingError": np.array([0.0]),
+        "laneOffset": np.array([0.0]),
+        "laneWidth": np.array([3.5]),
+        "speedLimit": np.array([25.0]),
+        "curvatureAhead": np.array(curvature_ahead),
+    }
+
+
 def test_curve_speed_cap_by_hand() -> None:
     from drl_safety.controllers.commands import LatAccelSpeedConfig
 
@@ -72,15 +85,7 @@ def test_curve_speed_cap_by_hand() -> None:
         14.0071, abs=1e-4
     )
     assert c.curve_speed(np.zeros(5), 15.0) == math.inf  # straight: no cap
-    obs = {
-        "speedX": np.array([15.0]),
-        "speedY": np.array([0.0]),
-        "laneHeadingError": np.array([0.0]),
-        "laneOffset": np.array([0.0]),
-        "laneWidth": np.array([3.5]),
-        "speedLimit": np.array([25.0]),
-        "curvatureAhead": np.array([0.0, 0.0, 0.0, 0.01, 0.0]),
-    }
+    obs = _straight_lane_obs(15.0, [0.0, 0.0, 0.0, 0.01, 0.0])
     # Output +1 asks for 27.5 m/s; capped at 23.5032: 1.5 x 8.5032 = 12.75 m/s^2, full throttle.
     assert c(np.array([0.0, 1.0]), obs)[1] == 1.0
     # Under the car: capped at 14.0071, 1.5 x 0.9929 = 1.49 m/s^2 of braking asked.
@@ -115,15 +120,7 @@ def test_curvature_feedforward_by_hand() -> None:
 
     c = LatAccelSpeedCommands(LIM, LatAccelSpeedConfig(curvature_feedforward=True))
     plain = LatAccelSpeedCommands(LIM)
-    obs = {
-        "speedX": np.array([20.0]),
-        "speedY": np.array([0.0]),
-        "laneHeadingError": np.array([0.0]),
-        "laneOffset": np.array([0.0]),
-        "laneWidth": np.array([3.5]),
-        "speedLimit": np.array([25.0]),
-        "curvatureAhead": np.array([0.01, 0.0, 0.0, 0.0, 0.0]),
-    }
+    obs = _straight_lane_obs(20.0, [0.01, 0.0, 0.0, 0.0, 0.0])
     # R 100 m at 20 m/s needs 4 m/s^2: output 0 asks for exactly that, as a plain output of
     # 4 / 7.848 = 0.50968 would.
     assert c(np.array([0.0, 0.0]), obs)[0] == pytest.approx(
