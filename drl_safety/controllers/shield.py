@@ -892,6 +892,19 @@ class ShieldConfig(Config):
     right_bias_mps2: float = param(
         0.0, unit="m/s^2", help="MOBIL keep-right bias added to a right change's incentive"
     )
+    far_lane_check: bool = param(
+        False,
+        help="a lane change also waits (and, not yet across, aborts) while a car in the lane "
+        "beyond the target is alongside the ego, within far_lane_margin_m along the lane: it "
+        "may move into the same lane (an on-ramp's merging cars, which SUMO moves in one step)",
+    )
+    far_lane_margin_m: float = param(
+        2.5,
+        ge=0.0,
+        unit="m",
+        help="far_lane_check: bumper gap along the lane under which a car beyond the target "
+        "lane counts as alongside (SUMO's minGap)",
+    )
     idm_accel_mps2: float = param(
         2.6, gt=0.0, unit="m/s^2", help="IDM a of every driver (SUMO passenger accel)"
     )
@@ -2402,9 +2415,10 @@ class Shield:
 
     def lane_safe(self, ego: EgoState, others: Sequence[Other], k: int) -> bool:
         """RSS holds in lane ``k`` for the new leader (the ego's safe distance) and the new
-        follower (its safe distance), and nobody there overlaps the ego along the lane."""
+        follower (its safe distance), and nobody there overlaps the ego along the lane; with
+        ``far_lane_check``, nobody in the lane beyond it either (:meth:`far_lane_alongside`)."""
         leader, follower, overlap = self._lane_cars(ego, others, k)
-        if overlap:
+        if overlap or (self.cfg.far_lane_check and self.far_lane_alongside(ego, others, k)):
             return False
         if leader is not None and bumper_gap(leader, self.limits) < self.ego_safe_distance(
             ego, leader
@@ -2413,6 +2427,20 @@ class Shield:
         return not (
             follower is not None
             and bumper_gap(follower, self.limits) < self.follower_safe_distance(ego, follower)
+        )
+
+    def far_lane_alongside(self, ego: EgoState, others: Sequence[Other], k: int) -> bool:
+        """A car in the lane beyond lane ``k`` (on the same side, ``k != 0``) whose bumper gap
+        to the ego along the lane is under ``far_lane_margin_m``: it could move into lane ``k``
+        as the ego does. Found on the on-ramp: the layer's change to the right lane as a ramp
+        car, one lane beyond, merged into it in one step (README *Findings*)."""
+        if k == 0:
+            return False
+        beyond = k + (1 if k > 0 else -1)
+        w = ego.lane_width
+        return any(
+            round(o.d / w) == beyond and bumper_gap(o, self.limits) < self.cfg.far_lane_margin_m
+            for o in others
         )
 
     def _mobil(self, ego: EgoState, others: Sequence[Other], side: int) -> MobilResult:
