@@ -698,6 +698,28 @@ def test_reset_forgets_the_lane_change_and_resets_the_inner() -> None:
     assert shield.last_commands["target_lane"][0] == 0.0 and out[0] == pytest.approx(0.0)
 
 
+def test_far_lane_check_waits_for_a_car_alongside_beyond_the_target_lane() -> None:
+    """An on-ramp car two lanes to the right, alongside (1 m ahead bumper to bumper), may merge
+    into the lane the ego would change into: with ``far_lane_check`` that lane is not safe
+    until the car is more than ``far_lane_margin_m`` (2.5 m) away along the lane; a car two
+    lanes over on the other side, or beyond the margin, changes nothing; off (the default),
+    only the target lane counts."""
+    ramp_car = car(ahead(1.0), -2 * W, 20.0)
+    obs = make_obs(v=20.0, lanes_left=1, lanes_right=2, rows=[ramp_car])
+    ego, others = ego_state(obs), parse_neighbours(obs, 9.0)
+    on = Shield(ConstantController(0.0, 0.0), ShieldConfig(far_lane_check=True), step_length_s=DT)
+    off = Shield(ConstantController(0.0, 0.0), ShieldConfig(), step_length_s=DT)
+    assert off.lane_safe(ego, others, -1)
+    assert not on.lane_safe(ego, others, -1)
+    assert on.far_lane_alongside(ego, others, -1) and not on.far_lane_alongside(ego, others, 1)
+    assert on.lane_safe(ego, others, 1)  # the lane on the left has nobody beyond it
+    # Behind by 2.6 m bumper to bumper (more than the margin): no longer alongside.
+    behind = parse_neighbours(make_obs(v=20.0, rows=[car(-ahead(2.6), -2 * W, 20.0)]), 9.0)
+    assert not on.far_lane_alongside(ego, behind, -1)
+    with pytest.raises(ConfigError, match="far_lane_margin_m"):
+        ShieldConfig(far_lane_margin_m=-1.0)
+
+
 def test_mobil_b_safe_refuses_a_change_that_rss_would_allow() -> None:
     """Slow traffic: the new follower (10 m/s, 14 m behind bumper to bumper) keeps its RSS
     distance to the 3 m/s ego, but IDM says it would brake at more than b_safe = 4 m/s^2."""

@@ -100,6 +100,9 @@ action for exactly one step, with no delay and no brake lag (``world/vehicle.py`
    the ego has not yet crossed if the target lane stops being safe. It ends once the ego is
    within ``lane_change_done_m`` of the target lane's centre (an abort also once the footprint
    is back inside the old lane); then the inner controller steers again, under rule 2b.
+   Optionally (``far_lane_check``, off by default) a lane is also not safe while a car in the
+   lane beyond it is alongside the ego (:meth:`Shield.far_lane_alongside`): it may move into
+   the same lane, as an on-ramp's cars do, in one step.
    **Lanes available** (the ``laneChoice`` key, :mod:`drl_safety.controllers.lane_choice`;
    without it the rangefinders alone decide): a lane exists only where the ego's edge has one
    there as well, never inside a junction (a change in progress there is dropped); a lane that
