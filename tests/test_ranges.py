@@ -88,12 +88,12 @@ def test_ranges_as_draws_another_scenarios_situations(tmp_path: Path) -> None:
         assert p.for_seed(seed).name == "r2"
 
 
-def test_the_gradual_stress_scenarios_are_paired_with_the_instant_ones() -> None:
-    """The shipped ``*_gradual`` stress scenarios see their instant twin's situations, seed by
-    seed; only SUMO's lane-change duration differs (3 s against one step)."""
+def test_the_instant_stress_scenarios_are_paired_with_the_gradual_ones() -> None:
+    """The shipped ``*_instant`` stress scenarios see their twin's situations, seed by seed;
+    only SUMO's lane-change duration differs (one step against the default 3 s)."""
     for twin in ("cut_in_left", "cut_in_right", "ramp_merge_heavy"):
-        instant = load_scenario(SCENARIO_DIR / "stress" / f"{twin}.toml")
-        gradual = load_scenario(SCENARIO_DIR / "stress" / f"{twin}_gradual.toml")
+        gradual = load_scenario(SCENARIO_DIR / "stress" / f"{twin}.toml")
+        instant = load_scenario(SCENARIO_DIR / "stress" / f"{twin}_instant.toml")
         assert instant.lane_change_duration_s == 0.0
         assert gradual.lane_change_duration_s == 3.0
         for seed in (0, 17, 49):

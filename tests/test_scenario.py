@@ -430,7 +430,7 @@ def test_lane_change_duration_is_validated(tmp_path: Path) -> None:
     for bad in ("-1.0", "11.0"):
         text = BASE.replace("[ego]", f"lane_change_duration_s = {bad}\n[ego]")
         expect_error(write(tmp_path, text), "lane_change_duration_s", bad)
-    assert load_scenario(write(tmp_path, BASE)).lane_change_duration_s == 0.0
+    assert load_scenario(write(tmp_path, BASE)).lane_change_duration_s == 3.0
 
 
 def _cut_in_lateral_track(tmp_path: Path, duration: str) -> tuple[np.ndarray, np.ndarray]:
@@ -445,10 +445,11 @@ def _cut_in_lateral_track(tmp_path: Path, duration: str) -> tuple[np.ndarray, np
 
 @pytest.mark.sumo
 def test_lane_changes_take_lane_change_duration_s(tmp_path: Path) -> None:
-    """SUMO's default moves a changing car a whole lane in one step; with
-    ``lane_change_duration_s = 2`` the same cut-in crosses the middle 80 % of the lane in about
-    1.6 s (one lane width per 2 s; SUMO then eases it onto the lane centre)."""
-    t0, y0 = _cut_in_lateral_track(tmp_path, "")
+    """With ``lane_change_duration_s = 0`` (SUMO's own default) a changing car moves a whole
+    lane in one step; with ``lane_change_duration_s = 2`` the same cut-in crosses the middle
+    80 % of the lane in about 1.6 s (one lane width per 2 s; SUMO then eases it onto the lane
+    centre)."""
+    t0, y0 = _cut_in_lateral_track(tmp_path, "lane_change_duration_s = 0.0")
     t2, y2 = _cut_in_lateral_track(tmp_path, "lane_change_duration_s = 2.0")
     width = abs(y0[0] - y0[-1])
     assert width == pytest.approx(abs(y2[0] - y2[-1]), abs=0.05) and width > 2.5

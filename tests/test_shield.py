@@ -702,13 +702,13 @@ def test_far_lane_check_waits_for_a_car_alongside_beyond_the_target_lane() -> No
     """An on-ramp car two lanes to the right, alongside (1 m ahead bumper to bumper), may merge
     into the lane the ego would change into: with ``far_lane_check`` that lane is not safe
     until the car is more than ``far_lane_margin_m`` (2.5 m) away along the lane; a car two
-    lanes over on the other side, or beyond the margin, changes nothing; off (the default),
-    only the target lane counts."""
+    lanes over on the other side, or beyond the margin, changes nothing; off, only the
+    target lane counts."""
     ramp_car = car(ahead(1.0), -2 * W, 20.0)
     obs = make_obs(v=20.0, lanes_left=1, lanes_right=2, rows=[ramp_car])
     ego, others = ego_state(obs), parse_neighbours(obs, 9.0)
-    on = Shield(ConstantController(0.0, 0.0), ShieldConfig(far_lane_check=True), step_length_s=DT)
-    off = Shield(ConstantController(0.0, 0.0), ShieldConfig(), step_length_s=DT)
+    on = Shield(ConstantController(0.0, 0.0), ShieldConfig(), step_length_s=DT)  # the default
+    off = Shield(ConstantController(0.0, 0.0), ShieldConfig(far_lane_check=False), step_length_s=DT)
     assert off.lane_safe(ego, others, -1)
     assert not on.lane_safe(ego, others, -1)
     assert on.far_lane_alongside(ego, others, -1) and not on.far_lane_alongside(ego, others, 1)

@@ -24,7 +24,11 @@ from drl_safety.world.vehicle import (
 )
 
 DT = 0.1  # [s] env control step
-NO_RESISTANCE = VehicleParams(drag_area=0.0, rolling_resistance=0.0)  # no drag, no c_rr
+NO_RESISTANCE = VehicleParams(drag_area=0.0, rolling_resistance=0.0, kickdown_rpm=0.0)
+"""No drag, no c_rr, and the gearbox shifts by road-speed rpm alone (no kickdown)."""
+NO_KICKDOWN = VehicleParams(
+    kickdown_rpm=0.0
+)  # TORCS's simple gearbox (the default until 2026-12-22)
 
 
 def drive(
@@ -330,9 +334,9 @@ def test_full_throttle_accel_matches_the_drivetrain_in_top_gear() -> None:
     """At 25 m/s in gear 5 (2279.6 rpm): torque 185 + 0.7796 * 40 = 216.2 N m, at the tyres
     216.2 * 0.8 * 3.7 * 0.9 / 0.31 = 1857.8 N, of which 1400 / (1400 + 4.152 / 0.31^2) =
     0.9701 reaches the road (1802.2 N); drag 0.5 * 1.225 * 0.7 * 25^2 = 268.0 N, rolling
-    0.012 * 1400 * 9.81 = 164.8 N: (1802.2 - 268.0 - 164.8) / 1400 = 0.978 m/s^2. In gear 3 the
-    same speed gives more than twice that. The state is not touched."""
-    model = VehicleModel()
+    0.012 * 1400 * 9.81 = 164.8 N: (1802.2 - 268.0 - 164.8) / 1400 = 0.978 m/s^2 (without a
+    kickdown). In gear 3 the same speed gives more than twice that. The state is not touched."""
+    model = VehicleModel(NO_KICKDOWN)
     state = model.reset(0.0, 0.0, 0.0, 25.0)
     assert state.gear == 5
     before = dataclasses.astuple(state)
@@ -359,8 +363,8 @@ def test_kickdown_shifts_down_at_full_throttle_only_when_asked() -> None:
     """At 22 m/s the road-speed rpm is 22 / 0.31 * 3.7 * 60 / (2 pi) = 2507.4 per unit of gear
     ratio: 8776 / 5266 / 3510 / 2507 / 2006 rpm in gears 1-5. With ``kickdown_rpm`` 6000 a full
     throttle step from 5th ends in 2nd (the lowest gear under 6000), and the car accelerates
-    over 2.5 times as hard; below ``kickdown_throttle`` (0.9), or with the default (no
-    kickdown), it stays in 5th."""
+    over 2.5 times as hard; below ``kickdown_throttle`` (0.9), or with ``kickdown_rpm`` 0 (no
+    kickdown), it stays in 5th; 6000 is the default."""
     gears = {}
     for kick in (0.0, 6000.0):
         model = VehicleModel(VehicleParams(kickdown_rpm=kick))
@@ -370,10 +374,11 @@ def test_kickdown_shifts_down_at_full_throttle_only_when_asked() -> None:
             model.step(state, 0.0, throttle, 0.1)
             gears[kick, throttle] = state.gear
     assert gears == {(0.0, 1.0): 5, (0.0, 0.85): 5, (6000.0, 1.0): 2, (6000.0, 0.85): 5}
-    plain = VehicleModel().reset(0.0, 0.0, 0.0, 22.0)
-    kicked = VehicleModel(VehicleParams(kickdown_rpm=6000.0))
+    assert VehicleParams().kickdown_rpm == 6000.0
+    plain = VehicleModel(NO_KICKDOWN)
+    kicked = VehicleModel()
     accel = kicked.full_throttle_accel(kicked.reset(0.0, 0.0, 0.0, 22.0), 0.1)
-    assert accel > 2.5 * VehicleModel().full_throttle_accel(plain, 0.1)
+    assert accel > 2.5 * plain.full_throttle_accel(plain.reset(0.0, 0.0, 0.0, 22.0), 0.1)
 
 
 def test_kickdown_does_not_hunt() -> None:

@@ -100,7 +100,7 @@ action for exactly one step, with no delay and no brake lag (``world/vehicle.py`
    the ego has not yet crossed if the target lane stops being safe. It ends once the ego is
    within ``lane_change_done_m`` of the target lane's centre (an abort also once the footprint
    is back inside the old lane); then the inner controller steers again, under rule 2b.
-   Optionally (``far_lane_check``, off by default) a lane is also not safe while a car in the
+   Unless ``far_lane_check`` is off (it is on by default) a lane is also not safe while a car in the
    lane beyond it is alongside the ego (:meth:`Shield.far_lane_alongside`): it may move into
    the same lane, as an on-ramp's cars do, in one step.
    **Lanes available** (the ``laneChoice`` key, :mod:`drl_safety.controllers.lane_choice`;
@@ -896,7 +896,7 @@ class ShieldConfig(Config):
         0.0, unit="m/s^2", help="MOBIL keep-right bias added to a right change's incentive"
     )
     far_lane_check: bool = param(
-        False,
+        True,
         help="a lane change also waits (and, not yet across, aborts) while a car in the lane "
         "beyond the target is alongside the ego, within far_lane_margin_m along the lane: it "
         "may move into the same lane (an on-ramp's merging cars, which SUMO moves in one step)",

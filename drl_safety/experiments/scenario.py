@@ -21,8 +21,9 @@ Schema (units in the key names; ``scenarios/*.toml`` are worked examples)::
                                       # departure in routes, else 0
     duration_s = 60.0                 # required: episode length [s] (time limit)
     step_length_s = 0.1               # optional [s]
-    lane_change_duration_s = 0.0      # optional [s]: SUMO's lane changes take this long
-                                      # (--lanechange.duration); 0: in one step (SUMO's default)
+    lane_change_duration_s = 3.0      # optional [s]: SUMO's lane changes take this long
+                                      # (--lanechange.duration; default 3, as drivers' take);
+                                      # 0: in one step (SUMO's own default)
     ego_route = ["h0", "h1", "h2"]    # optional edge ids; a route whose last edge leads to its
                                       # first is a loop that repeats
     seeds = 20                        # optional: a count (seeds 0..N-1) or a list of ints
@@ -175,12 +176,13 @@ class ScenarioFile(Config):
     )
     step_length_s: float = param(0.1, gt=0.0, le=1.0, unit="s", help="simulation step")
     lane_change_duration_s: float = param(
-        0.0,
+        3.0,
         ge=0.0,
         le=10.0,
         unit="s",
         help="SUMO's vehicles change lanes over this time (--lanechange.duration, its simple "
-        "continuous model); 0: in one step, SUMO's default",
+        "continuous model; 3 s by default, as drivers' changes take, 4.6 s on average in Toledo "
+        "and Zohar 2007); 0: in one step, SUMO's own default",
     )
     ego_route: tuple[str, ...] | None = param(None, help="edge ids; none: the env's default")
     seeds: int | tuple[int, ...] = param(
@@ -267,7 +269,7 @@ class Scenario:
     ranges: tuple[rg.ValueRange, ...] = ()
     document: Mapping[str, Any] | None = None
     begin_s: float | None = None  # simulation start [s]; None: the env's default
-    lane_change_duration_s: float = 0.0  # SUMO's --lanechange.duration [s]; 0: one step
+    lane_change_duration_s: float = 3.0  # SUMO's --lanechange.duration [s]; 0: one step
     ranges_as: str = ""  # the name the ranges are drawn under; "": ``name``
     vehicle: VehicleParams = dataclasses.field(default_factory=VehicleParams)  # the ego car
 

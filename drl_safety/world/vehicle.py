@@ -31,9 +31,10 @@ Model
   the drive demand leaves the rear friction circle the rear wheels spin: ``rear_spin`` (wheel
   speed above rolling speed) integrates the excess torque, the sliding tyres transmit their full
   grip (split with the lateral demand), and the spin decays once the demand drops. Automatic
-  gearbox shifting on road-speed (output shaft) rpm with hysteresis; optional kickdown
-  (``kickdown_rpm``, off by default): at full throttle it shifts down, a gear per substep, while
-  the lower gear's rpm stays under ``kickdown_rpm``. No engine braking: zero throttle coasts.
+  gearbox shifting on road-speed (output shaft) rpm with hysteresis, with a kickdown
+  (``kickdown_rpm``, 6000 rpm by default; 0 turns it off): at full throttle it shifts down, a
+  gear per substep, while the lower gear's rpm stays under ``kickdown_rpm``. No engine
+  braking: zero throttle coasts.
 * Brakes: force proportional to the (negative) command up to ``max_brake_force``, split
   front/rear, capped by each axle's friction; wheel speeds follow the road (no locking).
 * Resistances: aero drag ``0.5 rho CdA V^2`` opposing the velocity, rolling resistance
@@ -137,12 +138,13 @@ class VehicleParams(Config):
     upshift_rpm: float = _pos(6500.0, "rpm", "road-speed engine rpm above which to shift up")
     downshift_rpm: float = _pos(2000.0, "rpm", "road-speed engine rpm below which to shift down")
     kickdown_rpm: float = param(
-        0.0,
+        6000.0,
         ge=0.0,
         unit="rpm",
         help="kickdown: at a throttle of kickdown_throttle or more, shift down while the next "
         "lower gear's road-speed rpm stays below this (between downshift_rpm and upshift_rpm); "
-        "0: none (the default: shifts by road-speed rpm alone, as TORCS's simple gearbox)",
+        "0: none (shifts by road-speed rpm alone, as TORCS's simple gearbox; the default until "
+        "2026-12-22)",
     )
     kickdown_throttle: float = param(
         0.9, gt=0.0, le=1.0, help="throttle command from which the kickdown acts"
