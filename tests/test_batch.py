@@ -51,7 +51,7 @@ speed_factor_dev = 0.2
 
 [[events]]
 type = "slow_vehicle"
-ahead_m = 25.0
+ahead_m = 45.0
 speed_mps = 8.0
 """
 

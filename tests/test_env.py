@@ -261,15 +261,22 @@ def test_sumo_driver_cruises_at_the_limit_whatever_the_seed(
 
 def test_sumo_driver_with_our_cars_acceleration(env_factory) -> None:
     """``sumo_accel="ego"``: SUMO's driver gets, every step, what our car gives at full
-    throttle. From 18 m/s on the empty 25 m/s straight (our gearbox in 4th, about 1.3-1.0
-    m/s^2 over these speeds) it gains at most what full throttle gives our car in the same time,
-    and far less than with its vType's 2.6 m/s^2; the gear it reports follows our gearbox."""
-    from drl_safety.world.vehicle import VehicleModel
+    throttle. From 18 m/s on the empty 25 m/s straight, in a car without the kickdown (our
+    gearbox stays in 4th, about 1.3-1.0 m/s^2 over these speeds), it gains at most what full
+    throttle gives that car in the same time, and far less than with its vType's 2.6 m/s^2;
+    the gear it reports follows our gearbox."""
+    from drl_safety.world.vehicle import VehicleModel, VehicleParams
 
+    no_kickdown = VehicleParams(kickdown_rpm=0.0)
     gains = {}
     for accel in ("vtype", "ego"):
         env = env_factory(
-            "straight_3lane", ego_speed=18.0, ego_lane=1, ego_driver="sumo", sumo_accel=accel
+            "straight_3lane",
+            ego_speed=18.0,
+            ego_lane=1,
+            ego_driver="sumo",
+            sumo_accel=accel,
+            vehicle=no_kickdown,
         )
         _, info = env.reset(seed=0)
         start, gears = info["speed_mps"], []
@@ -279,7 +286,7 @@ def test_sumo_driver_with_our_cars_acceleration(env_factory) -> None:
             assert not (term or trunc)
         gains[accel] = info["speed_mps"] - start
         env.close()
-    model = VehicleModel()
+    model = VehicleModel(no_kickdown)
     car = model.reset(0.0, 0.0, 0.0, 18.0)
     for _ in range(30):
         model.step(car, 0.0, 1.0, 0.1)

@@ -25,6 +25,9 @@ the first step at its safe speed, front to back, none inside the ego's stopping 
 ahead, and the inflow queues at most one vehicle per entry lane): the traffic differs from
 the first step, so every case with traffic changed. The empty-road case still matches the
 old recording exactly.
+
+When the car's default gained a kickdown (2026-12-22) the cases were not re-recorded: they pin
+the car they were recorded with (``kickdown_rpm = 0``) and still match exactly.
 """
 
 from __future__ import annotations

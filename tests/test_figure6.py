@@ -42,14 +42,14 @@ def test_apf_acts_with_an_opponent_and_more_when_closer(situations) -> None:
 
 @pytest.mark.sumo
 def test_path_tracking_steers_back_harder_far_from_the_centre(situations) -> None:
-    table = snapshot_table(list(situations.values())).set_index("situation")
-    c, d = table.loc["c"], table.loc["d"]  # 0.5 s and 0.2 s in: the scenario's start states
-    # d starts 1.1 m off its lane centre, c on it (0.26 m after 0.5 s of issue 10's policy in
-    # the blend, 0.1 m with issue 9's): d is the one far from the centre
-    assert abs(d["lane_offset_m"]) > 1.0 > 3 * abs(c["lane_offset_m"])
+    # The start states (first step, 0.2 s in): d starts 1.1 m off its lane centre, c on it.
+    # (Later c's APF pushes the car right: 0.34 m off at its 0.5 s snapshot with round 7's
+    # policy in the blend, 1.1 m by 0.9 s, so the snapshots no longer separate the two.)
+    c, d = (situations[k].trace.iloc[0] for k in "cd")
+    assert abs(d["lane_offset_m"]) > 1.0 > 10 * abs(c["lane_offset_m"])
     assert np.sign(d["tracking_steer"]) == -np.sign(d["lane_offset_m"])  # back to the centre
     assert abs(d["tracking_steer"]) > abs(d["apf_steer"])
-    assert abs(d["tracking_steer"]) > abs(c["tracking_steer"])
+    assert abs(d["tracking_steer"]) > abs(c["tracking_steer"]) + 0.2
 
 
 @pytest.mark.sumo

@@ -3,8 +3,10 @@ sidewalks, traffic lights, angled joints, OSM-style edge ids, turnarounds, late 
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from pathlib import Path
+from typing import Any
 
 import gymnasium as gym
 import numpy as np
@@ -444,13 +446,22 @@ def test_a_tight_turn_waits_for_the_oncoming_car_its_swing_would_reach(
         assert record["ego_at_fault"] == 1, record
 
 
-def _town_episode(name: str, seed: int) -> tuple[dict, pd.DataFrame]:
-    """One episode of ``scenarios/town_traffic.toml`` (the builtin town) with ``name``."""
+#: Round 3's ``j`` seed 2, the shipped policy until 2026-12-22: the learner that found the
+#: wrong turn below (the shipped one no longer makes it on that seed).
+ROUND3_POLICY = Path(__file__).with_name("data") / "policy_round3_j2"
+
+
+def _town_episode(
+    name: str, seed: int, policy: Path | None = None, **changes: Any
+) -> tuple[dict, pd.DataFrame]:
+    """One episode of ``scenarios/town_traffic.toml`` (the builtin town) with ``name``
+    (and ``policy``, default the shipped one; ``changes``: Scenario fields replaced)."""
     from drl_safety.experiments.runner import make_env_for
     from drl_safety.experiments.scenario import load_scenario
 
     sc = load_scenario(Path(drl_safety.__file__).parents[1] / "scenarios" / "town_traffic.toml")
-    ctl = make_controller(name)
+    sc = dataclasses.replace(sc, **changes)
+    ctl = make_controller(name, policy_path=policy)
     env = make_env_for(sc, ctl)
     try:
         record, trace = run_episode(env, ctl, seed=seed, trace=True)
@@ -478,8 +489,12 @@ def test_an_ego_that_leaves_its_route_stays_in_the_simulation() -> None:
     turns the wrong way at ``n10``): free placement (``moveToXY``) in the junction makes SUMO
     route the ego ``-6#0 -1#0``, off its route; SUMO used to drop it at that route's end (the
     batch row crashed, "Vehicle 'ego' is not known"). Off the route, the ego's SUMO route is
-    aimed back at the route's last edge, so the episode runs to its time limit."""
-    record, trace = _town_episode("ddpg+sumo-safe-speed", 5)
+    aimed back at the route's last edge, so the episode runs to its time limit. Driven by the
+    policy that found it (``ROUND3_POLICY``), in the traffic of that time (SUMO's lane changes
+    in one step; with the default 3 s that learner ends the episode driving backwards)."""
+    record, trace = _town_episode(
+        "ddpg+sumo-safe-speed", 5, ROUND3_POLICY, lane_change_duration_s=0.0
+    )
     assert record["termination"] == "time_limit", record
     assert trace is not None and len(trace) == 600
 

@@ -288,10 +288,13 @@ def test_rule_8_keeps_a_bang_bang_steerer_inside_its_grip(tmp_path: Path, grip: 
     """At 25 m/s on the empty highway, full throttle and full lock flipping every 0.4 s: the
     other rules keep the car on the road, but it scrubs along at the tyres' limit (measured:
     7.5 m/s^2 of 7.85, 23 m/s); with rule 8 it stays inside the grip (5.6 m/s^2) and keeps
-    its speed (27.6 m/s), the shield changing every command (intervention 1.0)."""
+    its speed (27.6 m/s), the shield changing every command (intervention 1.0). In the car
+    without the kickdown: with it, full throttle in 2nd leaves the rear tyres less grip for
+    cornering, and the unshielded car scrubs at 0.88 of the limit instead."""
     scenario = _scenario(
         tmp_path,
-        'net = "highway"\nduration_s = 8.0\n[ego]\nlane = 1\nspeed_mps = 25.0\n',
+        'net = "highway"\nduration_s = 8.0\n[ego]\nlane = 1\nspeed_mps = 25.0\n'
+        "[vehicle]\nkickdown_rpm = 0.0\n",
         f"bang_bang_{grip}",
     )
     record, _, _ = _run_inner(scenario, _BangBang(), ShieldConfig(grip_steer_limit=grip))

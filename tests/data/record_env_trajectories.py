@@ -35,11 +35,16 @@ REASONS = (None, "collision", "off_road", "backwards", "stalled", "time_limit", 
 
 
 def cases() -> dict[str, dict[str, Any]]:
-    """Env keyword arguments per case (traffic, circuits, every reward, both ego drivers)."""
+    """Env keyword arguments per case (traffic, circuits, every reward, both ego drivers).
+
+    Every case pins the car they were recorded with: no kickdown (``kickdown_rpm`` 0, the
+    default until 2026-12-22, when the default became 6000 rpm)."""
     from drl_safety.world.traffic import TrafficSpec
+    from drl_safety.world.vehicle import VehicleParams
 
     dense = TrafficSpec(density_veh_per_km_lane=20.0)
-    return {
+    car = VehicleParams(kickdown_rpm=0.0)
+    cases = {
         "highway_paper": dict(
             net_file="highway", ego_speed=20.0, ego_lane=1, traffic=dense, reward="paper"
         ),
@@ -82,6 +87,7 @@ def cases() -> dict[str, dict[str, Any]]:
             ego_driver="sumo",
         ),
     }
+    return {name: {**kwargs, "vehicle": car} for name, kwargs in cases.items()}
 
 
 def policy(obs: dict[str, np.ndarray], rng: np.random.Generator) -> np.ndarray:
