@@ -83,6 +83,8 @@ def test_train_config_names_a_bad_preset_and_road_range() -> None:
     assert err.value.key_path == "train_roads"
     assert TrainConfig(train_roads="5-7").train_seeds == range(5, 8)
     assert TrainConfig(validation_roads=3).validation_seeds == range(10_000, 10_003)
+    with pytest.raises(ConfigError, match="validation_tie_break"):
+        TrainConfig(validation_tie_break="nearest")  # type: ignore[arg-type]
 
 
 def test_a_splits_grip_fraction_picks_roads_built_with_it(tmp_path, monkeypatch) -> None:
@@ -207,6 +209,20 @@ def test_goal_tally_score_and_summary_by_hand() -> None:
     # completed, in the speed band, never over 105 %, offset within 0.3 m; the grip fails
     assert goal.episode_score(rec) == pytest.approx(4.0 + 0.9875)
     assert goal.episode_score({**rec, "completed": 0, "lasted_frac": 0.5}) == pytest.approx(0.49375)
+    # margins: 4 items + the mean of the ratio (0.9875), the offset's room (0.3 - 0.2) / 0.3
+    # and the grip's (0.9 - 0.95) / 0.3, clipped to 0
+    assert goal.episode_score(rec, "margins") == pytest.approx(4.0 + (0.9875 + 1 / 3 + 0) / 3)
+    # every item met: the policy with room to spare wins under margins, not under speed
+    tight = {**rec, "speed_ratio": 0.99, "mean_offset_m": 0.29, "peak_lat_share": 0.89}
+    roomy = {**rec, "speed_ratio": 0.97, "mean_offset_m": 0.1, "peak_lat_share": 0.6}
+    assert goal.episode_score(tight) > goal.episode_score(roomy) > 5.0
+    assert goal.episode_score(roomy, "margins") == pytest.approx(5.0 + (0.97 + 2 / 3 + 1) / 3)
+    assert goal.episode_score(roomy, "margins") > goal.episode_score(tight, "margins") > 5.0
+    # leaving the road scores the same either way
+    off = {**rec, "completed": 0, "lasted_frac": 0.5}
+    assert goal.episode_score(off, "margins") == goal.episode_score(off)
+    with pytest.raises(ValueError, match="nearest"):
+        goal.episode_score(rec, "nearest")
     frame = pd.DataFrame(
         [
             {"road": "a", "lane": 0, **rec, "peak_lat_share": 0.5},

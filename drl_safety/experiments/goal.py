@@ -105,11 +105,23 @@ class GoalTally:
         }
 
 
-def episode_score(rec: Mapping[str, float]) -> float:
+#: Tie-breaks of :func:`episode_score` (``[train] validation_tie_break``).
+TIE_BREAKS = ("speed", "margins")
+
+
+def episode_score(rec: Mapping[str, float], tie_break: str = "speed") -> float:
     """One number per episode, higher is better, for selecting among policies: the number of
     the five per-episode goal items met (completed, speed band, over 105 %, offset, lateral)
-    plus the speed ratio up to 1 as a tie-break (an episode that leaves the road scores only
-    its speed ratio times the share of the time limit it lasted)."""
+    plus a tie-break in [0, 1] (an episode that leaves the road scores only its speed ratio
+    times the share of the time limit it lasted).
+
+    ``tie_break`` ``"speed"``: the speed ratio up to 1. ``"margins"``: the mean of that and
+    of how far inside the offset and grip items the episode stays, each in [0, 1]:
+    ``(0.3 - offset) / 0.3`` and ``(0.9 - peak) / 0.3`` (a peak of 0.6 of the grip or less
+    scores 1). Once every item is met, ``"speed"`` separates policies by speed alone, which
+    barely differs between good ones; ``"margins"`` prefers the one with room to spare."""
+    if tie_break not in TIE_BREAKS:
+        raise ValueError(f"tie_break {tie_break!r}: expected one of {', '.join(TIE_BREAKS)}")
     ratio = min(float(rec["speed_ratio"]), 1.0)
     if not rec["completed"]:
         return ratio * float(rec.get("lasted_frac", 1.0))
@@ -120,7 +132,18 @@ def episode_score(rec: Mapping[str, float]) -> float:
         + (rec["mean_offset_m"] <= 0.3)
         + (rec["peak_lat_share"] <= 0.9)
     )
-    return float(items) + ratio
+    if tie_break == "speed":
+        return float(items) + ratio
+
+    def room(value: float, bound: float, scale: float) -> float:
+        return min(max((bound - value) / scale, 0.0), 1.0)
+
+    margins = (
+        ratio
+        + room(float(rec["mean_offset_m"]), 0.3, 0.3)
+        + room(float(rec["peak_lat_share"]), 0.9, 0.3)
+    ) / 3.0
+    return float(items) + margins
 
 
 def drive(

@@ -163,6 +163,12 @@ class TrainConfig(Config):
         4, ge=1, le=1000, help="validation circuits (seeds 10000..), one episode each"
     )
     validation_max_steps: int = param(1000, gt=0, help="steps of one validation episode")
+    validation_tie_break: Literal["speed", "margins"] = param(
+        "speed",
+        help="the validation score's tie-break after the goal items met "
+        "(drl_safety.experiments.goal.episode_score): speed (the speed ratio) or margins (also "
+        "the room left to the offset and grip items)",
+    )
     train_grip_fraction: float = param(
         0.8,
         gt=0.0,
@@ -1146,7 +1152,7 @@ class Trainer:
                 seed=_episode_seed(self.episode_rng),
                 time_limit_completes=True,
             )
-            score = episode_score(rec)
+            score = episode_score(rec, cfg.validation_tie_break)
             scores.append(score)
             log.append(
                 {
