@@ -948,3 +948,35 @@ def test_rule_9_drops_back_or_passes_whichever_clears_sooner() -> None:
     s3 = _evading()
     out = s3.act(make_obs(v=20.0, lanes_right=0, rows=[close]))
     assert out[1] == pytest.approx(-1.0)
+
+
+def test_incentive_memory_changes_lanes_once_it_is_safe_after_the_leader_braked() -> None:
+    """Stop-and-go in the ego's lane, the left lane flowing: while the leader brakes the left
+    lane is the better one (MOBIL's incentive, 13 m/s^2, clipped to 4.5) but a car 10 m behind
+    in it makes it unsafe by RSS; once that car has passed and the leader is back at the left
+    lane's speed, this step's incentive is 0 and plain MOBIL stays. With
+    ``incentive_memory_s`` 3 s the average of the last steps still wants the left lane (20
+    steps at 4.5 m/s^2: 4.5 (1 - (29/30)^20) = 2.2), and the ego changes at the first safe
+    step, as SUMO's LC2013 does with its accumulated speed gain."""
+    left_leader = car(ahead(25.0), W, 15.0)
+    # 10 m behind in the left lane at the ego's speed: inside RSS, mild for MOBIL (-5.7 m/s^2)
+    braking = [car(ahead(15.0), 0.0, 5.0), left_leader, car(-(L_CAR + 10.0), W, 15.0)]
+    flowing = [car(ahead(25.0), 0.0, 15.0), left_leader]
+
+    def target_after(cfg: ShieldConfig) -> list[float]:
+        shield = Shield(ConstantController(0.0, 0.3), cfg, step_length_s=DT)
+        seen = []
+        for rows in [braking] * 20 + [flowing]:
+            shield.act(make_obs(v=15.0, lanes_left=1, lanes_right=0, rows=rows))
+            seen.append(float(shield.last_commands["target_lane"][0]))
+        return seen
+
+    plain = target_after(ShieldConfig())
+    memory = target_after(ShieldConfig(incentive_memory_s=3.0))
+    assert plain == [0.0] * 21
+    assert memory == [0.0] * 20 + [1.0]
+    one_step = Shield(ConstantController(0.0, 0.3), ShieldConfig(incentive_memory_s=3.0))
+    one_step.act(make_obs(v=15.0, lanes_left=1, lanes_right=0, rows=flowing))
+    assert one_step.last_commands["target_lane"][0] == 0.0  # nothing remembered: no change
+    with pytest.raises(ConfigError, match="incentive_memory_s"):
+        ShieldConfig(incentive_memory_s=-1.0)

@@ -100,9 +100,12 @@ action for exactly one step, with no delay and no brake lag (``world/vehicle.py`
    the ego has not yet crossed if the target lane stops being safe. It ends once the ego is
    within ``lane_change_done_m`` of the target lane's centre (an abort also once the footprint
    is back inside the old lane); then the inner controller steers again, under rule 2b.
-   Unless ``far_lane_check`` is off (it is on by default) a lane is also not safe while a car in the
-   lane beyond it is alongside the ego (:meth:`Shield.far_lane_alongside`): it may move into
-   the same lane, as an on-ramp's cars do, in one step.
+   Unless ``far_lane_check`` is off (it is on by default) a lane is also not safe while a car
+   in the lane beyond it is alongside the ego (:meth:`Shield.far_lane_alongside`): it may move
+   into the same lane, as an on-ramp's cars do, in one step. Optionally (``incentive_memory_s``, off
+   by default) MOBIL decides on its incentive averaged over that time, as SUMO's LC2013
+   accumulates its speed gain: behind a stop-and-go leader the better lane is often unsafe
+   while the leader brakes and no better once it is back at speed.
    **Lanes available** (the ``laneChoice`` key, :mod:`drl_safety.controllers.lane_choice`;
    without it the rangefinders alone decide): a lane exists only where the ego's edge has one
    there as well, never inside a junction (a change in progress there is dropped); a lane that
@@ -895,6 +898,15 @@ class ShieldConfig(Config):
     right_bias_mps2: float = param(
         0.0, unit="m/s^2", help="MOBIL keep-right bias added to a right change's incentive"
     )
+    incentive_memory_s: float = param(
+        0.0,
+        ge=0.0,
+        le=60.0,
+        unit="s",
+        help="MOBIL decides on its incentive averaged over this time (an exponential moving "
+        "average per side, each incentive clipped to the IDM decel; safety stays this step's), "
+        "as SUMO's LC2013 accumulates its speed gain; 0: this step's incentive (Kesting et al.)",
+    )
     far_lane_check: bool = param(
         True,
         help="a lane change also waits (and, not yet across, aborts) while a car in the lane "
@@ -1517,6 +1529,7 @@ class Shield:
         self._frame_shift = 0  # this step's lanes from the reference lane to the occupied one
         self._path_speed = math.inf  # rule 3b's speed limit of this step [m/s]
         self._a_lat_model = 0.0  # rule 8: the lateral acceleration its yaw-lag model predicts
+        self._incentive_avg = {1: 0.0, -1: 0.0}  # incentive_memory_s: MOBIL's averaged incentive
         self.signals.reset()
 
     def _end_lane_change(self) -> None:
@@ -2495,6 +2508,11 @@ class Shield:
                 if must
                 else self.lane_exists(ego, edges, side)
             )
+            memory = self.cfg.incentive_memory_s > 0.0
+            if memory and (not exists or (lanes is not None and not lanes.continues(side))):
+                self._incentive_avg[side] = 0.0  # no lane to want
+            if memory and exists:
+                self._remember_incentive(self._mobil(ego, others, side).incentive, side)
             if not exists or not self.lane_safe(ego, others, side):
                 continue
             if lanes is not None and not lanes.continues(side):
@@ -2502,9 +2520,22 @@ class Shield:
             res = self._mobil(ego, others, side)
             strategic = lanes is not None and not lanes.continues(0) and res.safe
             incentive = math.inf if strategic else res.incentive
-            if (res.change or strategic) and incentive > best_incentive:
+            change = res.change
+            if memory and not strategic:
+                incentive = self._incentive_avg[side]
+                change = res.safe and incentive > self.cfg.a_threshold_mps2
+            if (change or strategic) and incentive > best_incentive:
                 best, best_incentive = side, incentive
         return best
+
+    def _remember_incentive(self, incentive: float, side: int) -> None:
+        """``incentive_memory_s``: fold this step's MOBIL incentive for ``side`` (clipped to
+        +-the IDM decel, so that one step behind a braking car cannot dominate) into its
+        exponential moving average."""
+        cap = self.cfg.idm.decel_mps2
+        clipped = min(max(incentive, -cap), cap)
+        weight = min(1.0, self.step_length_s / self.cfg.incentive_memory_s)
+        self._incentive_avg[side] += weight * (clipped - self._incentive_avg[side])
 
     def _update_lane_change(self, ego: EgoState, others: Sequence[Other], edges: RoadEdges) -> None:
         w = ego.lane_width
@@ -2545,6 +2576,7 @@ class Shield:
             self._changing = True
             self._crossed = False
             self._target_rel = side
+            self._incentive_avg = {1: 0.0, -1: 0.0}  # the next change is wanted afresh
 
 
 __all__ = [
