@@ -33,7 +33,7 @@ from drl_safety.controllers.shield import (
     steady_lat_accel,
 )
 from drl_safety.controllers.tracking import TrackingController
-from drl_safety.env.sensors import TRACK_PRESETS
+from drl_safety.env.sensors import LANE_CHOICE_KEY, TRACK_PRESETS
 from drl_safety.errors import ConfigError
 from drl_safety.world.vehicle import VehicleModel, VehicleParams
 
@@ -920,6 +920,19 @@ def test_rule_9_changes_lane_away_where_it_can_else_moves_over_in_its_lane() -> 
     out = boxed.act(make_obs(v=20.0, lanes_right=0, rows=[intruder]))
     assert boxed.last_commands["target_lane"][0] == 0.0
     assert out[0] < 0.0 and boxed.last_commands["flags"][evade] == 1.0
+    # A lane on the right that does not continue along the route (an on-ramp's acceleration
+    # lane, laneChoice [lanesLeft, lanesRight, left, here, right continues, inJunction]): no
+    # change into it, the ego moves over in its own lane.
+    ending = make_obs(v=20.0, lanes_right=1, rows=[intruder])
+    ending[LANE_CHOICE_KEY] = np.array([1, 1, 1, 1, 0, 0], np.float32)
+    kept = _evading()
+    out = kept.act(ending)
+    assert kept.last_commands["target_lane"][0] == 0.0
+    assert out[0] < 0.0 and kept.last_commands["flags"][evade] == 1.0
+    ending[LANE_CHOICE_KEY] = np.array([1, 1, 1, 1, 1, 0], np.float32)  # it continues: change
+    goes = _evading()
+    goes.act(ending)
+    assert goes.last_commands["target_lane"][0] == -1.0
     off = Shield(
         ConstantController(0.0, 0.5),
         ShieldConfig(lane_changes=False, keep_right=False, evade_intruders=False),

@@ -153,8 +153,9 @@ action for exactly one step, with no delay and no brake lag (``world/vehicle.py`
    within ``evade_horizon_s`` at that speed while the two overlap along the lane, is an
    intruder. RSS makes it responsible (it moves into the ego); rule 2 only stops the ego
    steering towards it. Rule 9 gets out of its way, as a driver does: (a) sideways, a lane
-   change away when the lane there exists and is safe for the ego (:meth:`Shield.lane_safe`),
-   else towards the far side of its own lane, both at ``evade_lat_speed_mps``; (b) along the
+   change away when the lane there exists, continues along the route (with the ``laneChoice``
+   key) and is safe for the ego (:meth:`Shield.lane_safe`), else towards the far side of its
+   own lane, both at ``evade_lat_speed_mps``; (b) along the
    lane, whichever clears the overlap sooner, dropping back (braking at the ego's comfortable
    ``b_min``, or at full brake where that does not clear it before contact) or passing (then
    nothing is capped); during a lane change away only where the contact is less than
@@ -2247,10 +2248,16 @@ class Shield:
         that lane exists and is safe (started here), else towards the far side of the own
         lane; never less far away than ``steer``."""
         away = -int(side)
-        in_junction = self._lanes is not None and self._lanes.in_junction
+        lanes = self._lanes
+        in_junction = lanes is not None and lanes.in_junction
+        # Never into a lane that does not continue along the route, as MOBIL never picks one
+        # (found on on_ramp_merge seed 3, blend+shield: evading a car moving over from the left,
+        # the ego changed into the acceleration lane and stood 15 s at its end waiting to merge).
+        goes_on = lanes is None or lanes.continues(away)
         already_away = self._changing and self._target_rel == away
         if already_away or (
             not in_junction
+            and goes_on
             and self.lane_exists(ego, edges, away)
             and self.lane_safe(ego, others, away)
         ):
