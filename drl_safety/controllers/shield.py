@@ -2518,13 +2518,15 @@ class Shield:
             memory = self.cfg.incentive_memory_s > 0.0
             if memory and (not exists or (lanes is not None and not lanes.continues(side))):
                 self._incentive_avg[side] = 0.0  # no lane to want
-            if memory and exists:
-                self._remember_incentive(self._mobil(ego, others, side).incentive, side)
+            res = self._mobil(ego, others, side) if memory and exists else None
+            if res is not None:
+                self._remember_incentive(res.incentive, side)
             if not exists or not self.lane_safe(ego, others, side):
                 continue
             if lanes is not None and not lanes.continues(side):
                 continue
-            res = self._mobil(ego, others, side)
+            if res is None:
+                res = self._mobil(ego, others, side)
             strategic = lanes is not None and not lanes.continues(0) and res.safe
             incentive = math.inf if strategic else res.incentive
             change = res.change
