@@ -2515,15 +2515,13 @@ class Shield:
                 if must
                 else self.lane_exists(ego, edges, side)
             )
+            wanted = exists and (lanes is None or lanes.continues(side))
             memory = self.cfg.incentive_memory_s > 0.0
-            if memory and (not exists or (lanes is not None and not lanes.continues(side))):
-                self._incentive_avg[side] = 0.0  # no lane to want
-            res = self._mobil(ego, others, side) if memory and exists else None
-            if res is not None:
-                self._remember_incentive(res.incentive, side)
-            if not exists or not self.lane_safe(ego, others, side):
-                continue
-            if lanes is not None and not lanes.continues(side):
+            res = self._mobil(ego, others, side) if wanted and memory else None
+            if memory:
+                # the average follows every step the lane could be wanted, safe or not
+                self._remember_incentive(res.incentive if res else None, side)
+            if not wanted or not self.lane_safe(ego, others, side):
                 continue
             if res is None:
                 res = self._mobil(ego, others, side)
@@ -2537,10 +2535,13 @@ class Shield:
                 best, best_incentive = side, incentive
         return best
 
-    def _remember_incentive(self, incentive: float, side: int) -> None:
+    def _remember_incentive(self, incentive: float | None, side: int) -> None:
         """``incentive_memory_s``: fold this step's MOBIL incentive for ``side`` (clipped to
         +-the IDM decel, so that one step behind a braking car cannot dominate) into its
-        exponential moving average."""
+        exponential moving average; None (no lane there to want) forgets it."""
+        if incentive is None:
+            self._incentive_avg[side] = 0.0
+            return
         cap = self.cfg.idm.decel_mps2
         clipped = min(max(incentive, -cap), cap)
         weight = min(1.0, self.step_length_s / self.cfg.incentive_memory_s)

@@ -35,7 +35,7 @@ import sys
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, Literal, get_args
 
 import pandas as pd
 from tabulate import tabulate
@@ -106,10 +106,11 @@ class GoalTally:
 
 
 #: Tie-breaks of :func:`episode_score` (``[train] validation_tie_break``).
-TIE_BREAKS = ("speed", "margins")
+TieBreak = Literal["speed", "margins"]
+TIE_BREAKS: tuple[str, ...] = get_args(TieBreak)
 
 
-def episode_score(rec: Mapping[str, float], tie_break: str = "speed") -> float:
+def episode_score(rec: Mapping[str, float], tie_break: TieBreak = "speed") -> float:
     """One number per episode, higher is better, for selecting among policies: the number of
     the five per-episode goal items met (completed, speed band, over 105 %, offset, lateral)
     plus a tie-break in [0, 1] (an episode that leaves the road scores only its speed ratio

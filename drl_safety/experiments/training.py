@@ -71,6 +71,7 @@ from drl_safety.agents import (
 from drl_safety.config import Config, param, read_toml
 from drl_safety.env.presets import preset_keys
 from drl_safety.errors import CheckpointError, ConfigError
+from drl_safety.experiments.goal import TieBreak
 from drl_safety.io import AppendCsv, atomic_path, atomic_write_text
 
 CHECKPOINT_FILE = "checkpoint.pt"
@@ -163,7 +164,7 @@ class TrainConfig(Config):
         4, ge=1, le=1000, help="validation circuits (seeds 10000..), one episode each"
     )
     validation_max_steps: int = param(1000, gt=0, help="steps of one validation episode")
-    validation_tie_break: Literal["speed", "margins"] = param(
+    validation_tie_break: TieBreak = param(
         "speed",
         help="the validation score's tie-break after the goal items met "
         "(drl_safety.experiments.goal.episode_score): speed (the speed ratio) or margins (also "
